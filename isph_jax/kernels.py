@@ -45,49 +45,108 @@ def wendland_c2_grad_factor(r2, h):
     return -(35.0 / (4.0 * math.pi)) / h**4 * t**3
 
 
-def _lattice(spacing_over_h: float):
+ARRANGEMENTS = ("hexagonal", "square")
+
+
+def lattice_offsets(arrangement: str, count: int):
+    """Points of an infinite lattice of unit particle area around the origin, ``[m, 2]`` (numpy).
+
+    ``square``: spacing 1. ``hexagonal``: nearest-neighbour distance
+    ``sqrt(2 / sqrt(3)) = 1.0746`` and row spacing ``sqrt(3)/2`` of that, so that
+    each particle again occupies unit area (mass ``rho dp^2`` either way).
+    ``count`` rows and columns each side of the origin.
+    """
+    import numpy as np
+
+    k = np.arange(-count, count + 1)
+    i, j = np.meshgrid(k, k)
+    if arrangement == "square":
+        x, z = i.astype(float), j.astype(float)
+    elif arrangement == "hexagonal":
+        a = math.sqrt(2.0 / math.sqrt(3.0))
+        x, z = a * (i + 0.5 * (j % 2)), a * math.sqrt(3.0) / 2.0 * j
+    else:
+        raise ValueError(f"arrangement = {arrangement!r}; allowed: {', '.join(ARRANGEMENTS)}")
+    return np.stack([x.ravel(), z.ravel()], axis=1)
+
+
+def _lattice(spacing_over_h: float, arrangement: str):
     import numpy as np
 
     s = float(spacing_over_h)
-    m = math.ceil(SUPPORT / s) + 1
-    k = np.arange(-m, m + 1)
-    x, z = np.meshgrid(k * s, k * s)
-    r2 = x**2 + z**2
+    pts = s * lattice_offsets(arrangement, math.ceil(SUPPORT / (0.8 * s)) + 2)
+    x = pts[:, 0]
+    r2 = np.sum(pts * pts, axis=1)
     t = np.clip(1.0 - 0.5 * np.sqrt(r2), 0.0, None)
     w = (7.0 / (4.0 * math.pi)) * t**4 * (2.0 * np.sqrt(r2) + 1.0)  # h = 1
     f = -(35.0 / (4.0 * math.pi)) * t**3
     return s, x, r2, w, f
 
 
-def lattice_kernel_sum(spacing_over_h: float) -> float:
-    """``dp^2 sum_j W_ij`` over an infinite square lattice of spacing dp = ``spacing_over_h`` h.
+def lattice_kernel_sum(spacing_over_h: float, arrangement: str = "hexagonal") -> float:
+    """``dp^2 sum_j W_ij`` over an infinite lattice of particle area dp^2, dp = ``spacing_over_h`` h.
 
-    A discrete partition of unity: close to, but not exactly, 1 (1.018 at
-    h = 1.2 dp). Used to normalise summation densities and as the free-surface
+    A discrete partition of unity: close to, but not exactly, 1 (at h = 1.2 dp:
+    1.0149 hexagonal, 1.0180 square). Used to normalise summation densities and as the free-surface
     reference (PHYSICS.md section 6), so that an undisturbed lattice has exactly
     the reference density. Computed in float64 with numpy on the host.
     """
-    s, _, _, w, _ = _lattice(spacing_over_h)
+    s, _, _, w, _ = _lattice(spacing_over_h, arrangement)
     return float(s**2 * w.sum())
 
 
-def lattice_gradient_factor(spacing_over_h: float) -> float:
+def lattice_gradient_factor(spacing_over_h: float, arrangement: str = "hexagonal") -> float:
     """``c`` with ``sum_j V_j (r_j - r_i) (x) grad_i W_ij = -c I`` on the full lattice.
 
-    An SPH gradient of a linear field is ``c`` times the exact one: 0.964 at
-    h = 1.2 dp, i.e. pressure gradients 3.6 % too weak, so that still water
+    An SPH gradient of a linear field is ``c`` times the exact one (at h = 1.2 dp:
+    0.963 hexagonal, 0.964 square), i.e. pressure gradients 3.6 % too weak, so that still water
     would settle 3.7 % above hydrostatic. Dividing gradient-type sums by ``c``
     makes them exact for linear fields on the undisturbed lattice.
     """
-    s, x, _, _, f = _lattice(spacing_over_h)
+    s, x, _, _, f = _lattice(spacing_over_h, arrangement)
     return float(-(s**2) * (f * x * x).sum())
 
 
-def lattice_laplacian_factor(spacing_over_h: float, eta_over_h: float = 0.1) -> float:
+def lattice_laplacian_factor(spacing_over_h: float, arrangement: str = "hexagonal", eta_over_h: float = 0.1) -> float:
     """``l`` such that the Shao & Lo / Morris Laplacian of ``x^2`` on the full lattice is ``2 l``.
 
-    0.953 at h = 1.2 dp; dividing the Laplacian sums (PPE and viscosity) by
+    0.953 at h = 1.2 dp (both arrangements); dividing the Laplacian sums (PPE and viscosity) by
     ``l`` makes them exact for quadratic fields on the undisturbed lattice.
     """
-    s, x, r2, _, f = _lattice(spacing_over_h)
+    s, x, r2, _, f = _lattice(spacing_over_h, arrangement)
     return float(-(s**2) * (f * r2 * x * x / (r2 + eta_over_h**2)).sum())
+
+
+def lattice_pressure_stiffness(spacing_over_h: float, arrangement: str = "hexagonal", samples: int = 33) -> float:
+    """Smallest eigenvalue over wave vectors of the lattice's stiffness under a uniform pressure.
+
+    With a uniform pressure P the symmetric pressure gradient (PHYSICS.md
+    section 4) is the force of the pair potential ``(2 P m / rho^2) W(r)``, so
+    small particle displacements ``u exp(i k . R)`` obey ``d2u/dt2 = -(2 P m /
+    rho^2) D(k) u`` with ``D(k) = sum_j (1 - cos k . R_j) Phi(R_j)`` and
+    ``Phi = W'' r r^T/r^2 + (W'/r)(I - r r^T/r^2)``. A negative eigenvalue of
+    some D(k) means that the lattice is not a stable equilibrium under the
+    hydrostatic load of still water: displacements of that shape grow
+    exponentially whatever the time step. Units of h = 1; returns
+    ``min_k lambda_min(D(k))`` (0 when stable, up to rounding). At h = 1.2 dp the
+    square lattice gives -0.26 (alternate columns slide past each other) and the
+    hexagonal lattice 0, which is why scenes start on a hexagonal lattice.
+    """
+    import numpy as np
+
+    s = float(spacing_over_h)
+    pts = s * lattice_offsets(arrangement, math.ceil(SUPPORT / (0.8 * s)) + 2)
+    r = np.linalg.norm(pts, axis=1)
+    keep = (r > 0) & (r < SUPPORT)
+    pts, r = pts[keep], r[keep]
+    t = 1.0 - 0.5 * r
+    d1 = -(35.0 / (4.0 * math.pi)) * t**3 * r  # dW/dr, h = 1
+    d2 = (7.0 / (4.0 * math.pi)) * (-5.0 * t**3 + 7.5 * r * t**2)  # d2W/dr2
+    n = pts / r[:, None]
+    nn = n[:, :, None] * n[:, None, :]
+    phi = d2[:, None, None] * nn + (d1 / r)[:, None, None] * (np.eye(2) - nn)
+    k = np.linspace(-1.3 * math.pi / s, 1.3 * math.pi / s, samples)  # covers the hexagonal zone too
+    kx, kz = np.meshgrid(k, k)
+    phase = 1.0 - np.cos(kx.ravel()[:, None] * pts[:, 0] + kz.ravel()[:, None] * pts[:, 1])  # [nk, m]
+    D = np.einsum("km,mab->kab", phase, phi)
+    return float(np.linalg.eigvalsh(D)[:, 0].min())

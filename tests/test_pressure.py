@@ -87,10 +87,10 @@ def test_projection_removes_divergence_of_a_linear_field_on_a_lattice():
     interior = np.all((pos > 0.03) & (pos < 0.17), axis=1)
     from isph_jax.kernels import lattice_gradient_factor
 
-    np.testing.assert_allclose(div[interior], lattice_gradient_factor(1 / 1.2), rtol=1e-10)
+    np.testing.assert_allclose(div[interior], lattice_gradient_factor(1 / 1.2, "square"), rtol=1e-10)
     # The symmetric pressure gradient of P = rho g (H - z) balances gravity to the same factor.
     p = 1000.0 * 9.81 * (0.2 - jnp.asarray(pos[:, 1]))
     acc = np.asarray(pressure_acceleration(pairs, p, rho, 1000.0 * dp**2))
-    np.testing.assert_allclose(acc[interior, 1], 9.81 * lattice_gradient_factor(1 / 1.2), rtol=1e-10)
+    np.testing.assert_allclose(acc[interior, 1], 9.81 * lattice_gradient_factor(1 / 1.2, "square"), rtol=1e-10)
     np.testing.assert_allclose(acc[interior, 0], 0.0, atol=1e-9)
     assert gather(p, idx).shape == idx.shape

@@ -26,7 +26,7 @@ def test_viscous_term_of_a_parabolic_profile():
     u = jnp.stack([jnp.asarray(pos[:, 1] ** 2), jnp.zeros(len(pos))], axis=1)
     acc = np.asarray(laminar_viscosity(pairs, u, jnp.full(len(pos), 1000.0), 1000.0 * dp**2, nu, h))
     interior = np.all((pos > 0.03) & (pos < 0.17), axis=1)
-    np.testing.assert_allclose(acc[interior, 0], 2 * nu * lattice_laplacian_factor(1 / 1.2), rtol=1e-10)
+    np.testing.assert_allclose(acc[interior, 0], 2 * nu * lattice_laplacian_factor(1 / 1.2, "square"), rtol=1e-10)
 
 
 def test_no_slip_factor_extrapolates_to_the_wall_surface():
@@ -57,8 +57,8 @@ def test_tank_walls_know_their_surface():
     d = np.asarray(sim.particles.wall_depth)
     L = sim.scene.geometry.tank_length
     bottom = (kind != Kind.FLUID) & (pos[:, 1] < 0) & (pos[:, 0] > 0) & (pos[:, 0] < L)
-    np.testing.assert_allclose(n[bottom], [[0.0, 1.0]] * bottom.sum())
+    np.testing.assert_allclose(n[bottom], [[0.0, 1.0]] * bottom.sum(), atol=1e-12)
     np.testing.assert_allclose(d[bottom], -pos[bottom, 1])
     left = (kind != Kind.FLUID) & (pos[:, 0] < 0) & (pos[:, 1] > 0)
-    np.testing.assert_allclose(n[left], [[1.0, 0.0]] * left.sum())
+    np.testing.assert_allclose(n[left], [[1.0, 0.0]] * left.sum(), atol=1e-12)
     assert np.all(d[kind == Kind.FLUID] == 0) and np.all(d[kind != Kind.FLUID] > 0)

@@ -3,15 +3,28 @@
 A builder turns a validated :class:`~isph_jax.scene.schema.Scene` into a
 :class:`Layout`: initial positions, velocities, pressures and kinds of every
 particle, the nearest-wall index of each dummy, and the domain the particles
-may occupy. Solid boundaries are ``ceil(2h/dp)`` layers deep (PHYSICS.md
-section 1): the first layer holds wall particles (unknowns of the PPE), the
-outer layers dummy particles, so a fluid particle touching a wall sees a full
-kernel support. Lengths are snapped to whole multiples of dp so that fluid
-and wall lattices meet without gaps or overlaps.
+may occupy.
+
+Every particle of a scene sits on one lattice (:func:`lattice_fill`,
+hexagonal by default, particle area dp^2): the fluid is the part of it inside
+the container, the solid boundary the part behind the solid surface, within
+``2h + dp`` of it (PHYSICS.md section 1): wall particles (unknowns of the
+PPE) within dp of the surface, dummy particles behind them. Fluid and
+boundary particles therefore meet without gaps or overlaps along straight
+and sloping walls alike. Lengths are snapped to whole lattice spacings.
+
+Why hexagonal and not the square lattice of PHYSICS.md section 1: under the
+hydrostatic load of still water a square lattice is not a stable equilibrium
+of the symmetric pressure gradient with the Wendland kernel at h = 1.2 dp
+(alternate columns slide past each other and grow exponentially; see
+:func:`isph_jax.kernels.lattice_pressure_stiffness`), while the hexagonal
+lattice is. ``numerics.lattice = "square"`` keeps the square start.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -30,7 +43,7 @@ class Layout:
     surface ``[n, 2]``: for boundary particles the nearest point of the solid
     surface (for fluid particles their own position);
     bounds ``((xmin, xmax), (zmin, zmax))`` of the domain; periodic_length in x
-    or None.
+    or None; built: the scene lengths as realised on the lattice.
     """
 
     position: np.ndarray
@@ -41,6 +54,8 @@ class Layout:
     surface: np.ndarray
     bounds: tuple[tuple[float, float], tuple[float, float]]
     periodic_length: float | None = None
+    built: dict | None = None
+    """The geometry as built (lengths snapped to the lattice), e.g. ``{"water_depth": 0.2047}``."""
 
     @property
     def n_fluid(self) -> int:
@@ -51,47 +66,117 @@ class Layout:
         return int(np.sum((self.kind == Kind.WALL) | (self.kind == Kind.DUMMY)))
 
 
-def boundary_layers(h: float, dp: float) -> int:
-    """Wall + dummy layers needed for a full support 2h next to a wall."""
-    return math.ceil(2.0 * h / dp - 1e-9)
+def lattice_spacing(dp: float, arrangement: str) -> tuple[float, float]:
+    """Column and row spacing ``(ax, az)`` of a lattice of particle area ``ax * az = dp^2``.
 
-
-def lattice(x0: float, z0: float, nx: int, nz: int, dp: float) -> np.ndarray:
-    """Cell-centred square lattice filling ``[x0, x0 + nx dp] x [z0, z0 + nz dp]``, ``[nx*nz, 2]``."""
-    x = x0 + (np.arange(nx) + 0.5) * dp
-    z = z0 + (np.arange(nz) + 0.5) * dp
-    X, Z = np.meshgrid(x, z)
-    return np.stack([X.ravel(), Z.ravel()], axis=1)
-
-
-def cells(length: float, dp: float) -> int:
-    """Whole number of lattice cells closest to ``length`` (at least 1)."""
-    return max(1, round(length / dp))
-
-
-def tank_walls(nx: int, nz: int, dp: float, layers: int) -> tuple[np.ndarray, np.ndarray]:
-    """Bottom and side walls of an open tank ``[0, nx dp] x [0, nz dp]``.
-
-    Returns positions and the layer index (0 = wall) of every boundary
-    particle; corners are filled, their layer the larger of the two.
+    ``square``: ``(dp, dp)``. ``hexagonal``: nearest neighbours ``ax =
+    dp sqrt(2/sqrt(3)) = 1.0746 dp`` apart, rows ``az = sqrt(3)/2 ax = 0.9306 dp``
+    apart, alternate rows shifted by ``ax/2``.
     """
-    pts = lattice(-layers * dp, -layers * dp, nx + 2 * layers, nz + layers, dp)
-    i = np.floor(pts[:, 0] / dp).astype(int)  # column, 0..nx-1 inside
-    j = np.floor(pts[:, 1] / dp).astype(int)  # row, 0..nz-1 inside
-    depth_x = np.where(i < 0, -i - 1, np.where(i >= nx, i - nx, -1))
-    depth_z = np.where(j < 0, -j - 1, -1)
-    layer = np.maximum(depth_x, depth_z)
-    keep = layer >= 0
-    return pts[keep], layer[keep]
+    if arrangement == "square":
+        return dp, dp
+    ax = dp * math.sqrt(2.0 / math.sqrt(3.0))
+    return ax, dp * dp / ax
 
 
-def channel_walls(nx: int, nz: int, dp: float, layers: int) -> tuple[np.ndarray, np.ndarray]:
-    """Plane walls below z = 0 and above z = nz dp of a channel periodic in x."""
-    below = lattice(0.0, -layers * dp, nx, layers, dp)
-    above = lattice(0.0, nz * dp, nx, layers, dp)
-    layer_below = np.floor(-below[:, 1] / dp).astype(int)
-    layer_above = np.floor((above[:, 1] - nz * dp) / dp).astype(int)
-    return np.concatenate([below, above]), np.concatenate([layer_below, layer_above])
+def lattice_fill(
+    xmin: float, xmax: float, zmin: float, zmax: float, dp: float, arrangement: str, spacing=None
+) -> np.ndarray:
+    """Points of the scene lattice inside ``[xmin, xmax] x [zmin, zmax]``, ``[n, 2]``.
+
+    One lattice anchored at the origin serves every particle kind, so that
+    fluid, wall and dummy particles continue each other without gaps or
+    overlaps along any boundary, straight or sloping. Rows sit at
+    ``z = (k + 1/2) az``; hexagonal rows alternate between column offsets
+    ``ax/4`` and ``3 ax/4``, so that a boundary at x = 0 or at any whole
+    multiple of ``ax`` sees the same arrangement on both sides. ``spacing``
+    ``(ax, az)`` overrides :func:`lattice_spacing` (see :func:`fitted_spacing`).
+    """
+    ax, az = spacing or lattice_spacing(dp, arrangement)
+    k = np.arange(math.floor(zmin / az) - 1, math.ceil(zmax / az) + 1)
+    i = np.arange(math.floor(xmin / ax) - 1, math.ceil(xmax / ax) + 1)
+    K, I = np.meshgrid(k, i, indexing="ij")
+    off = 0.5 if arrangement == "square" else np.where(K % 2 == 0, 0.25, 0.75)
+    x, z = (I + off) * ax, (K + 0.5) * az
+    pts = np.stack([x.ravel(), z.ravel()], axis=1)
+    keep = (pts[:, 0] >= xmin) & (pts[:, 0] <= xmax) & (pts[:, 1] >= zmin) & (pts[:, 1] <= zmax)
+    return pts[keep]
+
+
+def fitted_spacing(dp: float, arrangement: str, depth: float) -> tuple[float, float]:
+    """Lattice spacing with a whole number of rows in ``depth``, particle area still dp^2.
+
+    The row spacing is stretched by at most half a row over the depth (3 % at
+    16 rows) so that the still-water level is the scene's, not the nearest
+    row: runup is measured from it.
+    """
+    az = lattice_spacing(dp, arrangement)[1]
+    az = depth / max(1, round(depth / az))
+    return dp * dp / az, az
+
+
+def snap(length: float, spacing: float) -> float:
+    """``length`` rounded to a whole number (at least 1) of ``spacing``."""
+    return max(1, round(length / spacing)) * spacing
+
+
+def nearest_on_polyline(points: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest point of the polyline through ``vertices`` ``[m, 2]`` to each point, and the distance."""
+    best_d = np.full(len(points), np.inf)
+    best = np.zeros_like(points)
+    for a, b in itertools.pairwise(vertices):
+        ab = b - a
+        t = np.clip((points - a) @ ab / (ab @ ab), 0.0, 1.0)
+        q = a + t[:, None] * ab
+        d = np.linalg.norm(points - q, axis=1)
+        closer = d < best_d
+        best_d = np.where(closer, d, best_d)
+        best[closer] = q[closer]
+    return best, best_d
+
+
+def inside_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Even-odd rule: which points lie inside the closed polygon ``[m, 2]``."""
+    x, z = points[:, 0], points[:, 1]
+    inside = np.zeros(len(points), bool)
+    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
+        crosses = (a[1] > z) != (b[1] > z)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_cross = a[0] + (z - a[1]) * (b[0] - a[0]) / (b[1] - a[1])
+        inside ^= crosses & (x < x_cross)
+    return inside
+
+
+def boundary_band(h: float, dp: float) -> float:
+    """Depth of wall + dummy particles behind a solid surface.
+
+    ``2h + dp``: a fluid particle touching the wall sees a full support, and so
+    does a wall particle (within dp of the surface), whose summation density
+    then tells whether it is under water (free-surface test, section 6).
+    """
+    return 2.0 * h + dp
+
+
+def container(vertices: np.ndarray, dp: float, h: float, arrangement: str, spacing=None):
+    """Lattice points of a container whose solid surface is the polyline ``vertices``.
+
+    The polyline runs from the top of the left wall down, along the bed and up
+    the right wall (``vertices[0]`` and ``vertices[-1]`` at the top of the
+    walls); the water side is the polygon it closes. Returns ``(inside, walls,
+    layer, nearest)``: lattice points inside the container, the boundary
+    particles (outside, within :func:`boundary_band` of the surface, not above
+    the walls), their layer (0 = wall: within dp of the surface; 1 = dummy) and
+    the nearest point of the surface to each.
+    """
+    band = boundary_band(h, dp)
+    top = max(vertices[0, 1], vertices[-1, 1])
+    lo, hi = vertices.min(axis=0) - band, vertices.max(axis=0) + band
+    pts = lattice_fill(lo[0], hi[0], lo[1], top, dp, arrangement, spacing)
+    inside = inside_polygon(pts, vertices)
+    nearest, dist = nearest_on_polyline(pts, vertices)
+    solid = ~inside & (dist < band)
+    layer = np.where(dist[solid] < dp, 0, 1)
+    return pts[inside], pts[solid], layer, nearest[solid]
 
 
 def assemble(
@@ -134,28 +219,33 @@ def hydrostatic(z: np.ndarray, surface: float, density: float, g: float) -> np.n
 
 
 def _tank_scene(scene, column_width: float, column_height: float, tank_length: float, tank_height: float) -> Layout:
-    dp = scene.numerics.dp
-    h = scene.numerics.h_over_dp * dp
-    layers = boundary_layers(h, dp)
-    nx_tank, nz_tank = cells(tank_length, dp), cells(tank_height, dp)
-    nx_col, nz_col = min(cells(column_width, dp), nx_tank), min(cells(column_height, dp), nz_tank)
-    fluid = lattice(0.0, 0.0, nx_col, nz_col, dp)
-    walls, layer = tank_walls(nx_tank, nz_tank, dp, layers)
+    n = scene.numerics
+    dp, h, arrangement = n.dp, n.h_over_dp * n.dp, n.lattice
+    spacing = fitted_spacing(dp, arrangement, column_height)
+    ax, az = spacing
+    length = snap(tank_length, ax)
+    width, surface = min(snap(column_width, ax), length), column_height
+    height = max(snap(tank_height, az), surface)
+    vertices = np.array([[0.0, height], [0.0, 0.0], [length, 0.0], [length, height]])
+    inside, walls, layer, nearest = container(vertices, dp, h, arrangement, spacing)
+    fluid = inside[(inside[:, 0] < width) & (inside[:, 1] < surface)]
     g = abs(scene.physics.gravity[1])
     rho = scene.physics.density
-    surface = nz_col * dp
-    # Walls above the column stay at zero; those beside it start hydrostatic.
-    wall_p = np.where(walls[:, 0] < nx_col * dp + dp, hydrostatic(walls[:, 1], surface, rho, g), 0.0)
-    top = max(nz_tank * dp, surface) * 1.5 + layers * dp
-    bounds = ((-layers * dp - h, nx_tank * dp + layers * dp + h), (-layers * dp - h, top))
-    nearest = np.stack([np.clip(walls[:, 0], 0.0, nx_tank * dp), np.maximum(walls[:, 1], 0.0)], axis=1)
-    return assemble(fluid, walls, layer, nearest, bounds, hydrostatic(fluid[:, 1], surface, rho, g), wall_p)
+    # Walls beside the column start hydrostatic, the others at zero.
+    wall_p = np.where(walls[:, 0] < width + dp, hydrostatic(walls[:, 1], surface, rho, g), 0.0)
+    band = boundary_band(h, dp)
+    bounds = ((-band - h, length + band + h), (-band - h, 1.5 * height + band))
+    layout = assemble(fluid, walls, layer, nearest, bounds, hydrostatic(fluid[:, 1], surface, rho, g), wall_p)
+    built = {"tank_length": length, "tank_height": height, "column_width": width, "column_height": surface}
+    return dataclasses.replace(layout, built=built)
 
 
 def build_still_water(scene) -> Layout:
     """A rectangular tank of water at rest, hydrostatic initial pressure."""
     g = scene.geometry
-    return _tank_scene(scene, g.tank_length, g.water_depth, g.tank_length, g.tank_height)
+    layout = _tank_scene(scene, g.tank_length, g.water_depth, g.tank_length, g.tank_height)
+    built = {k: v for k, v in layout.built.items() if not k.startswith("column")}
+    return dataclasses.replace(layout, built=built | {"water_depth": g.water_depth})
 
 
 def build_dam_break(scene) -> Layout:
@@ -167,15 +257,25 @@ def build_dam_break(scene) -> Layout:
 def build_poiseuille(scene) -> Layout:
     """A channel between plane walls at z = 0 and z = H, periodic in x, fluid at rest."""
     g = scene.geometry
-    dp = scene.numerics.dp
-    h = scene.numerics.h_over_dp * dp
-    layers = boundary_layers(h, dp)
-    nx, nz = cells(g.channel_length, dp), cells(g.channel_height, dp)
-    fluid = lattice(0.0, 0.0, nx, nz, dp)
-    walls, layer = channel_walls(nx, nz, dp, layers)
-    bounds = ((0.0, nx * dp), (-layers * dp - h, nz * dp + layers * dp + h))
-    nearest = np.stack([walls[:, 0], np.where(walls[:, 1] < 0, 0.0, nz * dp)], axis=1)
-    return assemble(fluid, walls, layer, nearest, bounds, periodic_length=nx * dp)
+    n = scene.numerics
+    dp, h, arrangement = n.dp, n.h_over_dp * n.dp, n.lattice
+    spacing = fitted_spacing(dp, arrangement, g.channel_height)
+    ax = spacing[0]
+    length = snap(g.channel_length, ax)
+    height = g.channel_height
+    band = boundary_band(h, dp)
+    pts = lattice_fill(0.0, length - 1e-9 * ax, -band, height + band, dp, arrangement, spacing)
+    z = pts[:, 1]
+    fluid = pts[(z > 0) & (z < height)]
+    solid = (z < 0) | (z > height)
+    walls = pts[solid]
+    wz = walls[:, 1]
+    depth = np.where(wz < 0, -wz, wz - height)
+    layer = np.where(depth < dp, 0, 1)
+    nearest = np.stack([walls[:, 0], np.where(wz < 0, 0.0, height)], axis=1)
+    bounds = ((0.0, length), (-band - h, height + band + h))
+    layout = assemble(fluid, walls, layer, nearest, bounds, periodic_length=length)
+    return dataclasses.replace(layout, built={"channel_length": length, "channel_height": height})
 
 
 BUILDERS = {

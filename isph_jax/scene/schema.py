@@ -153,6 +153,14 @@ COMMON_FIELDS: Mapping[str, tuple[Field, ...]] = MappingProxyType(
             Field("dp", "float", 0.01, "initial particle spacing", unit="m", bounds=POSITIVE),
             Field("h_over_dp", "float", 1.2, "smoothing length over particle spacing", bounds=Range(1.0, 2.0)),
             Field(
+                "lattice",
+                "choice",
+                "hexagonal",
+                "initial particle arrangement, particle area dp^2 either way "
+                "(square is not a stable start at h = 1.2 dp, see kernels.lattice_pressure_stiffness)",
+                choices=("hexagonal", "square"),
+            ),
+            Field(
                 "lattice_correction",
                 "bool",
                 True,
