@@ -56,9 +56,22 @@ def summation_density(pairs: Pairs, mass, lattice_sum) -> jnp.ndarray:
     return mass * jnp.sum(pairs.w, axis=1) / lattice_sum
 
 
-def ppe_source(divergence, rho_star, rho0, dt, gamma) -> jnp.ndarray:
-    """Hybrid source term [T4] ``[n]`` [1/s^2]."""
-    return gamma * divergence / dt + (1.0 - gamma) * (rho0 - rho_star) / (rho0 * dt**2)
+def ppe_source(divergence, rho_star, rho0, dt, gamma, truncated) -> jnp.ndarray:
+    """Hybrid source term [T4] ``[n]`` [1/s^2].
+
+    ``gamma div/dt + (1 - gamma) (rho0 - rho*) / (rho0 dt^2)``, where for the
+    ``truncated`` particles (``[n]`` bool: those whose support reaches a
+    free-surface particle) only compression counts, ``min(rho0 - rho*, 0)``.
+    Their summation density is low because the support is cut by the surface,
+    not because the water expanded; correcting that deficit gives them a large
+    negative pressure (about -1.4 kPa for a 3 % deficit at dt = 2.5e-4 s), the
+    symmetric gradient then pulls particles together and flings them off the
+    surface (observed in still water: 2 m/s ejections after 0.4 s). Deeper
+    down a deficit is a real expansion and is corrected in full: clamping it
+    everywhere lets the water swell until interior particles cross theta.
+    """
+    deficit = jnp.where(truncated, jnp.minimum(rho0 - rho_star, 0.0), rho0 - rho_star)
+    return gamma * divergence / dt + (1.0 - gamma) * deficit / (rho0 * dt**2)
 
 
 def laplacian_coefficients(pairs: Pairs, density, mass, h) -> jnp.ndarray:
@@ -115,12 +128,34 @@ def solve_pressure(
     closed = ~jnp.any(~unknown & ~dummy)
     n_unknown = jnp.maximum(jnp.sum(mask), 1.0)
     rhs = jnp.where(closed & unknown, rhs - jnp.sum(rhs * mask) / n_unknown, rhs)
-    x0 = jnp.where(unknown, initial_pressure, 0.0)
-    x, _ = jax.scipy.sparse.linalg.cg(operator, rhs, x0=x0, tol=tol, maxiter=maxiter, M=lambda r: r / diag)
+    # Warm start from the previous pressure without letting it into the derivative:
+    # solve A d = rhs - A x0 for the correction d from zero, so that the tangent and
+    # cotangent solves (jax.lax.custom_linear_solve inside cg) also start from zero.
+    # jax's cg reuses the primal x0 for them, and a tangent right-hand side that is
+    # exactly zero (d/d nu at rest) then iterates to a 0/0 and returns NaN.
+    x0 = jax.lax.stop_gradient(jnp.where(unknown, initial_pressure, 0.0))
+    x = x0 + _cg_from_zero(operator, rhs - operator(x0), tol, maxiter, diag)
     norm_b = jnp.linalg.norm(rhs)
     r = jnp.linalg.norm(rhs - operator(x))
     residual = jnp.where(norm_b > 0, r / jnp.where(norm_b > 0, norm_b, 1.0), r)
     return PressureSolve(jnp.where(unknown, x, 0.0), residual)
+
+
+def _cg_from_zero(operator, b, tol, maxiter: int, diag):
+    """``A^-1 b`` by Jacobi-preconditioned CG from zero, relative tolerance ``tol``.
+
+    The right-hand side is scaled to unit max-norm first, so that a tiny
+    (co)tangent does not underflow inside CG in float32, and a zero one returns
+    exactly zero (jax issue 40254).
+    """
+
+    def solve(matvec, rhs):
+        scale = jnp.max(jnp.abs(rhs))
+        safe = jnp.where(scale > 0, scale, 1.0)
+        y, _ = jax.scipy.sparse.linalg.cg(matvec, rhs / safe, tol=tol, maxiter=maxiter, M=lambda r: r / diag)
+        return jnp.where(scale > 0, y * safe, 0.0)
+
+    return jax.lax.custom_linear_solve(operator, b, solve, symmetric=True)
 
 
 def dummy_pressure(pressure, mirror, dummy, positions, density, gravity) -> jnp.ndarray:
@@ -146,3 +181,35 @@ def pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy=None, dum
         p_over_j = jnp.where(is_dummy, (pressure[:, None] + dummy_offset) / rho_j**2, p_over_j)
     s = p_over[:, None] + p_over_j
     return -mass * jnp.sum(s[..., None] * pairs.grad_w, axis=1)
+
+
+def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy, dummy_offset) -> jnp.ndarray:
+    """``-(B_i^-1 sum_j V_j (P_j - P_i) grad_i W_ij) / rho_i`` ``[n, 2]``, exact for linear P on any support.
+
+    ``B_i = sum_j V_j grad_i W_ij (x) (r_j - r_i)`` (kernel-gradient
+    renormalisation; Bonet & Lok 1999). Used for free-surface particles
+    (step.corrector): they carry P = 0 and see water on one side only, and
+    the symmetric form then supplies only about half of the hydrostatic
+    gradient, so surface particles sink until their summation density crosses
+    theta and their Dirichlet flag flickers on and off (observed in still
+    water). Where ``B`` is near singular (fewer than a few neighbours in a
+    line, a droplet) the symmetric form is returned instead.
+    """
+    idx = pairs.idx
+    valid = idx < pressure.shape[0]
+    p_j = jnp.where(gather(dummy, idx), pressure[:, None] + dummy_offset, gather(pressure, idx))
+    volume = jnp.where(valid, mass / jnp.where(valid, gather(density, idx), 1.0), 0.0)
+    grad_w = pairs.grad_w
+    b = jnp.einsum("nc,nca,ncb->nab", volume, grad_w, -pairs.dx)
+    g = jnp.einsum("nc,nca->na", volume * (p_j - pressure[:, None]), grad_w)
+    det = b[:, 0, 0] * b[:, 1, 1] - b[:, 0, 1] * b[:, 1, 0]
+    # A full support has det = c^2 ~ 0.93 and a half plane ~ 0.25: below 0.05 the
+    # particle's neighbours no longer span the plane.
+    ok = det > 0.05
+    safe = jnp.where(ok, det, 1.0)
+    grad = (
+        jnp.stack([b[:, 1, 1] * g[:, 0] - b[:, 0, 1] * g[:, 1], -b[:, 1, 0] * g[:, 0] + b[:, 0, 0] * g[:, 1]], axis=-1)
+        / safe[:, None]
+    )
+    symmetric = pressure_acceleration(pairs, pressure, density, mass, dummy, dummy_offset)
+    return jnp.where(ok[:, None], -grad / density[:, None], symmetric)

@@ -25,6 +25,7 @@ from .pressure import (
     laplacian_coefficients,
     ppe_source,
     pressure_acceleration,
+    renormalised_pressure_acceleration,
     solve_pressure,
     summation_density,
     velocity_divergence,
@@ -123,7 +124,8 @@ def pressure_system(config: StepConfig, r_star, u_star, idx, particles: Particle
     # The support of a wall particle always reaches outside the fluid, so its
     # summation density is no measure of compression: walls use the divergence part only.
     gamma = jnp.where(fluid, params.gamma, 1.0)
-    source = ppe_source(div, rho_star, rho, dt, gamma)
+    truncated = jnp.any(gather(surface & fluid, idx), axis=1) | surface
+    source = ppe_source(div, rho_star, rho, dt, gamma, truncated)
     coeff = laplacian_coefficients(pairs, rho, mass, h) / params.laplacian_factor
     # A dummy neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
     offset = jnp.where(gather(dummy, idx), params.density * jnp.sum(-pairs.dx * params.gravity, axis=-1), 0.0)
@@ -149,11 +151,19 @@ def pressure_solve(config: StepConfig, system: PressureSystem, p0, r_star, parti
 
 
 def corrector(system: PressureSystem, p, r, u, u_star, r_star, acc, particles: Particles, params: Params, dt):
-    """Steps 6-7: ``u = u* - dt grad P / rho`` at r*, ``r = r + dt (u^n + u^{n+1}) / 2``, next dt."""
+    """Steps 6-7: ``u = u* - dt grad P / rho`` at r*, ``r = r + dt (u^n + u^{n+1}) / 2``, next dt.
+
+    The symmetric gradient of section 4 for every fluid particle except those on
+    the free surface, which take the renormalised gradient (see
+    :func:`~isph_jax.pressure.renormalised_pressure_acceleration`).
+    """
     fluid = particles.fluid
     rho = params.density * _density(r)
     a_p = pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
-    u_new = jnp.where(fluid[:, None], u_star + dt * a_p / params.gradient_factor, u_star)
+    a_p = a_p / params.gradient_factor
+    a_s = renormalised_pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
+    a_p = jnp.where(system.surface[:, None], a_s, a_p)
+    u_new = jnp.where(fluid[:, None], u_star + dt * a_p, u_star)
     r_new = jnp.where(fluid[:, None], r + 0.5 * dt * (u + u_new), r_star)
     dt_next = time_step(_max_norm(u_new, fluid), _max_norm(acc, fluid), params)
     return u_new, r_new, dt_next
