@@ -11,7 +11,7 @@ process. Reported per dtype:
   reference rate ``--reference-rate`` (0.018 simulated s per wall s, a
   well-known Python ISPH code on a 2-core machine), ``n_fluid`` and the
   largest true relative PPE residual of the run;
-- the surge front ``x_front = max x of the fluid particles + dp/2`` of every
+- the surge front ``x_front = max x of the fluid particles + ax/4`` of every
   frame, as ``Z = x_front / a`` against ``T = t sqrt(2 g / a)``, interpolated
   linearly at the reference times ``0 < T <= --t-ref-max`` of Martin & Moyce
   (1952, ``a = 2.25 in``, ``n^2 = 2``) and Koshizuka & Oka (1996), and the mean
@@ -41,6 +41,7 @@ from _common import RESULTS_DIR, environment, parse_dtypes, table, write_json
 import isph_jax
 from isph_jax import Kind, SimulationError
 from isph_jax.scene import parse_set_options
+from isph_jax.scene.build import fitted_spacing
 
 REPO = Path(__file__).resolve().parent.parent
 REFERENCES = {
@@ -56,10 +57,17 @@ def load_reference(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0], data[:, 1]
 
 
-def surge_front(frames, dp: float) -> tuple[np.ndarray, np.ndarray]:
-    """Times [s] and front positions ``max x_fluid + dp/2`` [m] of the frames."""
+def surge_front(frames, scene) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] and front positions ``max x_fluid + ax/4`` [m] of the frames.
+
+    The leading particle of a hexagonal row stands for a quarter column
+    spacing ``ax`` of water beyond it (``dp/2`` on a square lattice).
+    """
+    n = scene.numerics
+    ax = fitted_spacing(n.dp, n.lattice, scene.geometry.column_height)[0]
+    lead = ax / 4 if n.lattice == "hexagonal" else ax / 2
     t = np.array([f.time for f in frames])
-    x = np.array([f.position[f.kind == Kind.FLUID, 0].max() + 0.5 * dp for f in frames])
+    x = np.array([f.position[f.kind == Kind.FLUID, 0].max() + lead for f in frames])
     return t, x
 
 
@@ -122,8 +130,8 @@ def run_one(dtype: str, args: argparse.Namespace, references: dict) -> dict:
         "summary": summary,
     }
     if frames:
-        a, g = args.column_width, abs(scene.physics.gravity[1])
-        t, x = surge_front(frames, scene.numerics.dp)
+        a, g = summary["geometry_built"]["column_width"], abs(scene.physics.gravity[1])
+        t, x = surge_front(frames, scene)
         T, Z = t * math.sqrt(2.0 * g / a), x / a
         out["front"] = {"t": t.tolist(), "x_front": x.tolist(), "T": T.tolist(), "Z": Z.tolist()}
         out["errors"] = {name: front_error(T, Z, *ref, args.t_ref_max) for name, ref in references.items()}
