@@ -133,7 +133,13 @@ def solve_pressure(
     # cotangent solves (jax.lax.custom_linear_solve inside cg) also start from zero.
     # jax's cg reuses the primal x0 for them, and a tangent right-hand side that is
     # exactly zero (d/d nu at rest) then iterates to a 0/0 and returns NaN.
-    x0 = jax.lax.stop_gradient(jnp.where(unknown, initial_pressure, 0.0))
+    # The previous pressure is used only where it is a better start than zero (not
+    # after an impact), so that the true relative residual stays below ``tol``.
+    warm = jax.lax.stop_gradient(jnp.where(unknown, initial_pressure, 0.0))
+    use_warm = jnp.linalg.norm(jax.lax.stop_gradient(rhs - operator(warm))) < jnp.linalg.norm(
+        jax.lax.stop_gradient(rhs)
+    )
+    x0 = jnp.where(use_warm, warm, 0.0)
     x = x0 + _cg_from_zero(operator, rhs - operator(x0), tol, maxiter, diag)
     norm_b = jnp.linalg.norm(rhs)
     r = jnp.linalg.norm(rhs - operator(x))
