@@ -70,11 +70,16 @@ def lattice_offsets(arrangement: str, count: int):
     return np.stack([x.ravel(), z.ravel()], axis=1)
 
 
+def _support_points(s: float, arrangement: str):
+    """Lattice points (spacing ``s`` in units of h) out to beyond the support, ``[m, 2]``."""
+    return s * lattice_offsets(arrangement, math.ceil(SUPPORT / (0.8 * s)) + 2)
+
+
 def _lattice(spacing_over_h: float, arrangement: str):
     import numpy as np
 
     s = float(spacing_over_h)
-    pts = s * lattice_offsets(arrangement, math.ceil(SUPPORT / (0.8 * s)) + 2)
+    pts = _support_points(s, arrangement)
     x = pts[:, 0]
     r2 = np.sum(pts * pts, axis=1)
     t = np.clip(1.0 - 0.5 * np.sqrt(r2), 0.0, None)
@@ -129,13 +134,13 @@ def lattice_pressure_stiffness(spacing_over_h: float, arrangement: str = "hexago
     hydrostatic load of still water: displacements of that shape grow
     exponentially whatever the time step. Units of h = 1; returns
     ``min_k lambda_min(D(k))`` (0 when stable, up to rounding). At h = 1.2 dp the
-    square lattice gives -0.26 (alternate columns slide past each other) and the
+    square lattice gives -0.21 (alternate columns slide past each other) and the
     hexagonal lattice 0, which is why scenes start on a hexagonal lattice.
     """
     import numpy as np
 
     s = float(spacing_over_h)
-    pts = s * lattice_offsets(arrangement, math.ceil(SUPPORT / (0.8 * s)) + 2)
+    pts = _support_points(s, arrangement)
     r = np.linalg.norm(pts, axis=1)
     keep = (r > 0) & (r < SUPPORT)
     pts, r = pts[keep], r[keep]

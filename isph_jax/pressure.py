@@ -136,11 +136,10 @@ def solve_pressure(
     # The previous pressure is used only where it is a better start than zero (not
     # after an impact), so that the true relative residual stays below ``tol``.
     warm = jax.lax.stop_gradient(jnp.where(unknown, initial_pressure, 0.0))
-    use_warm = jnp.linalg.norm(jax.lax.stop_gradient(rhs - operator(warm))) < jnp.linalg.norm(
-        jax.lax.stop_gradient(rhs)
-    )
+    r_warm = rhs - operator(warm)
+    use_warm = jnp.linalg.norm(jax.lax.stop_gradient(r_warm)) < jnp.linalg.norm(jax.lax.stop_gradient(rhs))
     x0 = jnp.where(use_warm, warm, 0.0)
-    x = x0 + _cg_from_zero(operator, rhs - operator(x0), tol, maxiter, diag)
+    x = x0 + _cg_from_zero(operator, jnp.where(use_warm, r_warm, rhs), tol, maxiter, diag)
     norm_b = jnp.linalg.norm(rhs)
     r = jnp.linalg.norm(rhs - operator(x))
     residual = jnp.where(norm_b > 0, r / jnp.where(norm_b > 0, norm_b, 1.0), r)
@@ -189,7 +188,7 @@ def pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy=None, dum
     return -mass * jnp.sum(s[..., None] * pairs.grad_w, axis=1)
 
 
-def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy, dummy_offset) -> jnp.ndarray:
+def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy, dummy_offset):
     """``-(B_i^-1 sum_j V_j (P_j - P_i) grad_i W_ij) / rho_i`` ``[n, 2]``, exact for linear P on any support.
 
     ``B_i = sum_j V_j grad_i W_ij (x) (r_j - r_i)`` (kernel-gradient
@@ -198,8 +197,9 @@ def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, du
     the symmetric form then supplies only about half of the hydrostatic
     gradient, so surface particles sink until their summation density crosses
     theta and their Dirichlet flag flickers on and off (observed in still
-    water). Where ``B`` is near singular (fewer than a few neighbours in a
-    line, a droplet) the symmetric form is returned instead.
+    water). Returns ``(acceleration, ok)``; ``ok`` ``[n]`` is false where ``B``
+    is near singular (neighbours that no longer span the plane: a droplet),
+    and the caller keeps the symmetric form there.
     """
     idx = pairs.idx
     valid = idx < pressure.shape[0]
@@ -217,5 +217,4 @@ def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, du
         jnp.stack([b[:, 1, 1] * g[:, 0] - b[:, 0, 1] * g[:, 1], -b[:, 1, 0] * g[:, 0] + b[:, 0, 0] * g[:, 1]], axis=-1)
         / safe[:, None]
     )
-    symmetric = pressure_acceleration(pairs, pressure, density, mass, dummy, dummy_offset)
-    return jnp.where(ok[:, None], -grad / density[:, None], symmetric)
+    return -grad / density[:, None], ok

@@ -161,8 +161,8 @@ def corrector(system: PressureSystem, p, r, u, u_star, r_star, acc, particles: P
     rho = params.density * _density(r)
     a_p = pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
     a_p = a_p / params.gradient_factor
-    a_s = renormalised_pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
-    a_p = jnp.where(system.surface[:, None], a_s, a_p)
+    a_s, ok = renormalised_pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
+    a_p = jnp.where((system.surface & ok)[:, None], a_s, a_p)
     u_new = jnp.where(fluid[:, None], u_star + dt * a_p, u_star)
     r_new = jnp.where(fluid[:, None], r + 0.5 * dt * (u + u_new), r_star)
     dt_next = time_step(_max_norm(u_new, fluid), _max_norm(acc, fluid), params)

@@ -144,8 +144,4 @@ def test_square_lattice_is_unstable_under_pressure_and_hexagonal_is_not():
     assert lattice_pressure_stiffness(1 / 1.2, "hexagonal") == pytest.approx(0.0, abs=1e-12)
     rng = np.random.default_rng(3)
     for _ in range(3):
-
-        def random(pos, ax, az):
-            return rng.standard_normal(pos.shape)
-
-        assert _pressure_force_work("hexagonal", random) < 0
+        assert _pressure_force_work("hexagonal", lambda pos, ax, az: rng.standard_normal(pos.shape)) < 0
