@@ -1,0 +1,156 @@
+"""Runup laws (values computed by hand) and the runup / gauge measurement on synthetic particle sets."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import isph_jax  # noqa: F401  (float64)
+from isph_jax import runup
+from isph_jax.kernels import lattice_kernel_sum
+from isph_jax.scene.build import lattice_fill
+
+
+def test_synolakis_nonbreaking_by_hand():
+    # eps = 0.1, cot = 2.08: sqrt(2.08) = 1.442221, 0.1^1.25 = 0.0562341
+    # 2.831 * 1.442221 * 0.0562341 = 0.229600
+    assert float(runup.synolakis_nonbreaking(0.1, 2.08)) == pytest.approx(0.229600, abs=1e-6)
+
+
+def test_li_raichlen_by_hand():
+    # 0.229600 + 0.293 * 2.08^1.5 * 0.1^2.25 = 0.229600 + 0.293 * 2.999819 * 0.00562341
+    #          = 0.229600 + 0.004943 = 0.234542
+    assert float(runup.li_raichlen(0.1, 2.08)) == pytest.approx(0.234542, abs=1e-6)
+
+
+def test_synolakis_breaking_by_hand():
+    # 1.109 * 0.28^0.582 = 1.109 * 0.476701 = 0.528661
+    assert float(runup.synolakis_breaking(0.28)) == pytest.approx(0.528661, abs=1e-6)
+
+
+def test_breaking_threshold_by_hand():
+    # 1:20: 0.8183 * 20^(-10/9) = 0.8183 * 0.0358436 = 0.0293308
+    # 1:2.08: 0.8183 * 2.08^(-10/9) = 0.8183 * 0.443196 = 0.362668
+    assert float(runup.breaking_threshold(20.0)) == pytest.approx(0.0293308, abs=1e-7)
+    assert float(runup.breaking_threshold(2.08)) == pytest.approx(0.362668, abs=1e-6)
+    # So every wave of the study breaks on the mild slope and none on the steep one.
+    assert bool(jnp.all(runup.breaks(jnp.array([0.1, 0.188, 0.28, 0.416]), 20.0)))
+    assert not bool(jnp.any(runup.breaks(jnp.array([0.1, 0.163, 0.2, 0.25, 0.3]), 2.08)))
+
+
+def test_hughes_by_hand():
+    # eps = 0.1: tanh(0.224) = 0.220327, ^0.44 = 0.513984, M = 0.98 * 0.513984 = 0.503705
+    # N = 0.69 tanh(0.238) = 0.69 * 0.233606 = 0.161188
+    # arg = M/2 * 1.1 = 0.277038, tan = 0.284350, tan^3 / 3 = 0.007664
+    # F = 0.5 * (0.01 + 0.2) + 0.161188^2 / (2 * 0.503705) * 1.1 * (0.284350 + 0.007664)
+    #   = 0.105 + 0.0257817 * 1.1 * 0.292014 = 0.105 + 0.0082815 = 0.113284
+    assert float(runup.hughes_momentum_flux(0.1)) == pytest.approx(0.113284, abs=2e-6)
+    # non-breaking on 1:2.08: 1.82 * 2.08^0.2 * F = 1.82 * 1.157744 * 0.113284 = 0.238701
+    assert float(runup.hughes_nonbreaking(0.1, 2.08)) == pytest.approx(0.238701, abs=2e-6)
+    # eps = 0.28: F = 0.397749; breaking on 1:20: (1.39 - 0.54) * sqrt(0.397749) = 0.85 * 0.630674 = 0.536072
+    assert float(runup.hughes_breaking(0.28, 20.0)) == pytest.approx(0.536072, abs=2e-6)
+
+
+def test_permeable_law_by_hand():
+    # k1 = 0.5, k2 = 0.1, Kp = 1e-6, h0 = 0.21, Rs = 0.1: Kp/h0^2 = 2.267574e-5, ^0.1 = 0.343207
+    # R = 0.5 * 0.1 * 0.343207 = 0.0171604
+    assert float(runup.permeable(0.1, 1e-6, 0.21, 0.5, 0.1)) == pytest.approx(0.0171604, abs=1e-7)
+    # d ln R / d ln Kp = k2
+    dlog = jax.grad(lambda lk: jnp.log(runup.permeable(0.1, jnp.exp(lk), 0.21, 0.5, 0.1)))(jnp.log(1e-6))
+    assert float(dlog) == pytest.approx(0.1, rel=1e-12)
+
+
+def test_laws_vectorise_and_differentiate():
+    eps = jnp.linspace(0.05, 0.3, 6)
+    r = runup.li_raichlen(eps, 2.08)
+    assert r.shape == (6,)
+    # d (R/h0) / d eps of the Synolakis law: 1.25 R / eps
+    d = jax.vmap(jax.grad(lambda e: runup.synolakis_nonbreaking(e, 2.08)))(eps)
+    np.testing.assert_allclose(
+        np.asarray(d), np.asarray(1.25 * runup.synolakis_nonbreaking(eps, 2.08) / eps), rtol=1e-12
+    )
+
+
+def test_law_predictions_pick_the_regime():
+    assert set(runup.law_predictions(0.163, 2.08)) == {"synolakis_nonbreaking", "li_raichlen", "hughes_nonbreaking"}
+    assert set(runup.law_predictions(0.28, 20.0)) == {"hughes_breaking", "synolakis_breaking"}
+    assert set(runup.law_predictions(0.28, 10.0)) == {"hughes_breaking"}
+
+
+BEACH = runup.Beach(toe_x=1.0, slope_cot=2.0, end_x=2.0, still_depth=0.2)
+DP, H = 0.01, 0.012
+
+
+def _water_on_beach(top: float) -> np.ndarray:
+    """Lattice water in the flume below ``top``, above the bed (flat then 1:2)."""
+    pts = lattice_fill(0.0, 2.0, 0.0, 0.5, DP, "hexagonal")
+    return pts[(pts[:, 1] < top) & (BEACH.distance(pts) > 0)]
+
+
+def test_runup_finds_the_highest_particle_on_the_face():
+    pts = _water_on_beach(0.25)
+    # A tongue of water 2 particles thick (centres 0.5 and 1.5 dp off the face, both in the 2 dp band)
+    # running up the face to a known point.
+    s = np.arange(0.0, 0.3, DP)
+    n = np.array([-1.0, 2.0]) / np.sqrt(5.0)  # normal of the 1:2 face
+    t = np.array([2.0, 1.0]) / np.sqrt(5.0)
+    foot = np.array([1.0 + 2 * 0.25, 0.25])
+    tongue = np.concatenate([foot + si * t + (k + 0.5) * DP * n for si in s for k in range(2)])
+    tongue = tongue.reshape(-1, 2)
+    pos = np.concatenate([pts, tongue])
+    fluid = np.ones(len(pos), bool)
+    r, i = runup.runup_of_frame(pos, fluid, BEACH, DP, H)
+    top = tongue[np.argmax(tongue[:, 1])]
+    assert i == len(pts) + int(np.argmax(tongue[:, 1]))
+    assert r == pytest.approx(top[1] - 0.2, abs=1e-12)
+
+
+def test_runup_ignores_droplets_and_boundary_particles():
+    pts = _water_on_beach(0.2)
+    r0, _ = runup.runup_of_frame(pts, np.ones(len(pts), bool), BEACH, DP, H)
+    # A droplet of 3 particles on the face far above the shoreline, and a wall particle higher still.
+    drop = np.array([[1.8, 0.4 + 0.5 * DP], [1.8 + DP, 0.4 + DP], [1.8 + 2 * DP, 0.4 + 1.5 * DP]])
+    wall = np.array([[1.9, 0.45]])
+    pos = np.concatenate([pts, drop, wall])
+    fluid = np.concatenate([np.ones(len(pts) + 3, bool), [False]])
+    r, _ = runup.runup_of_frame(pos, fluid, BEACH, DP, H)
+    assert r == r0
+    # The still-water shoreline: the highest particle centre within 2 dp of the face is below h0.
+    assert -2 * DP < r0 < 0.0
+
+
+def test_gauge_reads_the_water_line_of_a_lattice_at_rest():
+    """On an undisturbed lattice the fill fraction crosses 1/2 at the water line (half a row above the top row)."""
+    dp, h = 0.01, 0.012
+    depth = 0.2
+    from isph_jax.scene.build import fitted_spacing
+
+    spacing = fitted_spacing(dp, "hexagonal", depth)
+    water = lattice_fill(0.0, 2.0, 0.0, depth - 1e-9, dp, "hexagonal", spacing)
+    bed = lattice_fill(-0.1, 2.1, -0.04, -1e-9, dp, "hexagonal", spacing)
+    pos = np.concatenate([water, bed])
+    eta = runup.gauge_elevations(pos, [0.5, 1.0], lambda x: 0.0, dp, h, lattice_kernel_sum(1 / 1.2), depth, 0.4)
+    # Tolerance: 2 % of a spacing (the kernel sum is within 0.4 % of its lattice value near the surface).
+    np.testing.assert_allclose(eta, 0.0, atol=0.02 * dp)
+    # Raise the water by 3 cm (3 rows more): the gauge follows to the same accuracy.
+    spacing3 = fitted_spacing(dp, "hexagonal", depth + 0.03)
+    water3 = lattice_fill(0.0, 2.0, 0.0, depth + 0.03 - 1e-9, dp, "hexagonal", spacing3)
+    bed3 = lattice_fill(-0.1, 2.1, -0.04, -1e-9, dp, "hexagonal", spacing3)
+    eta3 = runup.gauge_elevations(
+        np.concatenate([water3, bed3]), [0.5], lambda x: 0.0, dp, h, lattice_kernel_sum(1 / 1.2), depth, 0.4
+    )
+    assert eta3[0] == pytest.approx(0.03, abs=0.02 * dp)
+    # A droplet above the surface does not count.
+    eta_d = runup.gauge_elevations(
+        np.concatenate([pos, [[0.5, 0.3], [0.505, 0.3]]]),
+        [0.5],
+        lambda x: 0.0,
+        dp,
+        h,
+        lattice_kernel_sum(1 / 1.2),
+        depth,
+        0.4,
+    )
+    assert eta_d[0] == pytest.approx(eta[0], abs=1e-12)
