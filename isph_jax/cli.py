@@ -62,7 +62,50 @@ def main(argv: list[str] | None = None) -> int:
         f"t = {s['t_end']:g} s in {s['wall_time_s']:.1f} s (compile {s['compile_time_s']:.1f} s), "
         f"max PPE residual {s['max_ppe_residual']:.2e}; output in {out}"
     )
+    report = wave_report(s)
+    if report:
+        print(report)
     return 0
+
+
+LAW_NAMES = {
+    "synolakis_nonbreaking": "Synolakis (1987), non-breaking",
+    "li_raichlen": "Li & Raichlen (2001)",
+    "hughes_nonbreaking": "Hughes (2004), non-breaking",
+    "hughes_breaking": "Hughes (2004), breaking",
+    "synolakis_breaking": "Synolakis (1987), breaking 1:20",
+}
+
+
+def wave_report(s: dict) -> str:
+    """The runup next to the laws and the gauge maxima, from a run summary (empty without a wave)."""
+    if "H" not in s:
+        return ""
+    lines = []
+    h0 = s["h0"]
+    if s.get("runup_m") is not None:
+        regime = "breaking" if s["breaking_expected"] else "non-breaking"
+        lines.append(
+            f"runup R = {s['runup_m']:.4f} m, R/h0 = {s['runup_over_h0']:.3f} at t = {s['runup_time_s']:.2f} s "
+            f"(H/h0 = {s['H_over_h0']:.3f} on a 1:{s['slope_cot']:g} slope; {regime} expected, threshold "
+            f"H/h0 = {s['breaking_threshold_H_over_h0']:.3f})"
+        )
+        lines.append(f"  {'law':34s} {'R/h0':>7s} {'R [m]':>8s} {'simulated/law':>14s}")
+        for key, value in s["laws_runup_over_h0"].items():
+            lines.append(
+                f"  {LAW_NAMES.get(key, key):34s} {value:7.3f} {value * h0:8.4f} {s['runup_over_h0'] / value:14.3f}"
+            )
+    elif "slope_cot" in s:
+        lines.append("runup: no water reached the beach face")
+    for g in s.get("gauges", []):
+        if g["eta_max_m"] is None:
+            lines.append(f"gauge x = {g['x_m']:g} m: dry")
+        else:
+            lines.append(
+                f"gauge x = {g['x_m']:g} m: max elevation {g['eta_max_m']:.4f} m at t = {g['time_s']:.2f} s "
+                f"({g['eta_max_m'] / s['H']:.3f} H)"
+            )
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,8 @@ Layout of an output directory ``DIR``:
 - ``DIR/frames/NNNNNN.h5``: the data of each frame. ``/frames/NNNNNN`` in
   ``particles.h5`` is an HDF5 external link to it, which h5py, h5dump and
   ParaView's readers follow transparently.
-- ``DIR/summary.json``.
+- ``DIR/summary.json``; for flumes ``DIR/runup.csv`` (time, runup) and
+  ``DIR/gauges.csv`` (time, surface elevation at each gauge).
 
 Every file is written to a temporary name and renamed into place
 (``os.replace`` is atomic), and ``particles.h5`` is rewritten after each
@@ -140,3 +141,10 @@ def read_run(directory: str | Path) -> RunOutput:
     summary_path = directory / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     return RunOutput(directory, scene_toml, summary, times, names)
+
+
+def write_csv(path: Path, header: list[str], rows) -> None:
+    """Write a CSV table atomically (numbers with 9 significant digits, ``nan`` for missing)."""
+    lines = [",".join(header)] + [",".join(f"{float(v):.9g}" for v in row) for row in rows]
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")

@@ -14,6 +14,7 @@ last good state. The host then
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time as _time
@@ -75,6 +76,14 @@ class Simulation:
     state: State
 
 
+def wave_of(scene: Scene) -> tuple[float, float]:
+    """``(H, h0)`` [m] of a flume scene, ``(0, 0)`` for scenes without a wave."""
+    if "height_ratio" not in scene.wave:
+        return 0.0, 0.0
+    h0 = scene.geometry.still_depth
+    return scene.wave.height_ratio * h0, h0
+
+
 def params_from_scene(scene: Scene) -> Params:
     """Every number of the scene as a traced scalar of the scene's dtype."""
     dtype = jnp.dtype(scene.dtype)
@@ -105,6 +114,8 @@ def params_from_scene(scene: Scene) -> Params:
         dt_min=a(nu.dt_min),
         ppe_tol=a(nu.ppe_tol),
         ppe_max_residual=a(nu.ppe_max_residual),
+        wave_height=a(wave_of(scene)[0]),
+        still_depth=a(wave_of(scene)[1]),
     )
 
 
@@ -116,7 +127,10 @@ def prepare(scene: Scene) -> Simulation:
     cap = scene.numerics.neighbour_capacity or None
     spec = neighbours.allocate(layout.position, SUPPORT * h, layout.bounds, layout.periodic_length, capacity=cap)
     config = StepConfig(
-        neighbours=spec, turbulence=bool(scene.physics.turbulence), ppe_maxiter=scene.numerics.ppe_maxiter
+        neighbours=spec,
+        turbulence=bool(scene.physics.turbulence),
+        ppe_maxiter=scene.numerics.ppe_maxiter,
+        paddle=None if layout.paddle is None else scene.wave.paddle_motion,
     )
     offset = layout.surface - layout.position
     depth = np.linalg.norm(offset, axis=1)
@@ -126,6 +140,8 @@ def prepare(scene: Scene) -> Simulation:
         mirror=jnp.asarray(layout.mirror),
         wall_normal=jnp.asarray(normal, dtype),
         wall_depth=jnp.asarray(depth, dtype),
+        paddle=jnp.asarray(np.zeros(len(layout.kind), bool) if layout.paddle is None else layout.paddle),
+        rest_position=jnp.asarray(layout.position, dtype),
     )
     state = State(
         position=jnp.asarray(layout.position, dtype),
@@ -282,13 +298,18 @@ def run(
     writer = io.RunWriter(out, scene_to_toml(scene)) if out is not None else None
     frames: list[Frame] = []
     state, particles, params, config = sim.state, sim.particles, sim.params, sim.config
+    probes = wave_probes(scene, sim.layout)
 
     def emit(st, index):
         fr = frame_of(st, particles)
         if keep_frames:
             frames.append(fr)
+        if probes is not None:
+            probes.record(fr.time, fr.position, fr.kind)
         if writer is not None:
             writer.write_frame(index, fr)
+            if probes is not None:
+                write_probe_tables(writer.directory, probes)
 
     n_frames = 0
     emit(state, n_frames)
@@ -305,6 +326,7 @@ def run(
         "t_end": t_end,
         "device": str(jax.devices()[0]),
     }
+    summary |= wave_summary(scene, sim.layout)
     bar = Progress(t_end, progress)
     compile_time = 0.0
     steps = 0
@@ -331,11 +353,7 @@ def run(
             # Other flags raised by an overflowing step may be its consequence
             # (a truncated list): the step was not committed and is redone.
             if flags & int(Flag.NEIGHBOUR_OVERFLOW):
-                config = StepConfig(
-                    neighbours=neighbours.grow(config.neighbours),
-                    turbulence=config.turbulence,
-                    ppe_maxiter=config.ppe_maxiter,
-                )
+                config = dataclasses.replace(config, neighbours=neighbours.grow(config.neighbours))
                 reallocations += 1
                 continue
             if flags:
@@ -347,6 +365,8 @@ def run(
                     _totals(steps, start, compile_time, max_res, sum_res, min_dt, max_dt, config, reallocations)
                 )
                 summary["status"] = f"failed: {cause}"
+                if probes is not None:
+                    summary.update(probes.summary())
                 summary["failed_step"] = int(state.step) + 1
                 summary["failed_time_s"] = float(state.time)
                 if writer is not None:
@@ -368,9 +388,59 @@ def run(
     summary.update(_totals(steps, start, compile_time, max_res, sum_res, min_dt, max_dt, config, reallocations))
     summary["status"] = "ok"
     summary["frames"] = n_frames + 1
+    if probes is not None:
+        summary.update(probes.summary())
     if writer is not None:
         writer.write_summary(summary)
     return RunResult(scene, state, frames, summary, None if writer is None else writer.directory)
+
+
+def wave_summary(scene: Scene, layout: Layout) -> dict:
+    """The wave and beach of a flume scene and the runup laws' predictions (empty for other scenes)."""
+    H, h0 = wave_of(scene)
+    if not h0:
+        return {}
+    out: dict[str, Any] = {"H": H, "h0": h0, "H_over_h0": H / h0, "generation": scene.wave.generation}
+    beach = layout.beach
+    if beach is not None:
+        from . import runup
+
+        out["slope_cot"] = beach.slope_cot
+        out["breaking_expected"] = bool(runup.breaks(H / h0, beach.slope_cot))
+        out["breaking_threshold_H_over_h0"] = float(runup.breaking_threshold(beach.slope_cot))
+        out["laws_runup_over_h0"] = runup.law_predictions(H / h0, beach.slope_cot)
+    return out
+
+
+def wave_probes(scene: Scene, layout: Layout):
+    """The runup and gauge recorder of a flume scene, or None."""
+    if layout.still_depth is None:
+        return None
+    from .runup import WaveProbes
+
+    nu = scene.numerics
+    beach = layout.beach
+    bed = beach.bed if beach is not None else (lambda x: 0.0)
+    return WaveProbes(
+        beach,
+        scene.wave.gauges,
+        bed,
+        nu.dp,
+        nu.h_over_dp * nu.dp,
+        lattice_kernel_sum(1.0 / nu.h_over_dp, nu.lattice),
+        layout.still_depth,
+        layout.bounds[1][1],
+    )
+
+
+def write_probe_tables(directory: Path, probes) -> None:
+    """``runup.csv`` and ``gauges.csv`` of the frames recorded so far."""
+    from . import io
+
+    if probes.beach is not None:
+        io.write_csv(directory / "runup.csv", ["time_s", "runup_m"], probes.runup_rows())
+    if probes.gauges:
+        io.write_csv(directory / "gauges.csv", probes.gauge_header(), probes.gauge_rows())
 
 
 def _totals(steps, start, compile_time, max_res, sum_res, min_dt, max_dt, config, reallocations) -> dict:

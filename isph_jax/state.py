@@ -32,13 +32,17 @@ class Particles(NamedTuple):
     otherwise); wall_normal ``[n, 2]`` and wall_depth ``[n]`` [m]: for a
     boundary particle, the unit normal of the solid surface nearest to it
     (pointing into the fluid) and its distance behind that surface (zero for
-    fluid particles).
+    fluid particles); paddle ``[n]`` bool: boundary particles of the piston
+    wavemaker, which move rigidly in x; rest_position ``[n, 2]`` [m]: their
+    position with the paddle at X = 0 (the initial position of every particle).
     """
 
     kind: jnp.ndarray
     mirror: jnp.ndarray
     wall_normal: jnp.ndarray
     wall_depth: jnp.ndarray
+    paddle: jnp.ndarray
+    rest_position: jnp.ndarray
 
     @property
     def fluid(self) -> jnp.ndarray:
@@ -92,6 +96,8 @@ class Params(NamedTuple):
     dt_min: jnp.ndarray
     ppe_tol: jnp.ndarray
     ppe_max_residual: jnp.ndarray
+    wave_height: jnp.ndarray  # H m (paddle motion; 0 without a wave)
+    still_depth: jnp.ndarray  # h0 m (paddle motion; 0 without a wave)
 
 
 class Flag(IntEnum):

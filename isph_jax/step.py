@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from . import neighbours
+from . import neighbours, wavemaker
 from .neighbours import NeighbourSpec
 from .pairs import Pairs, gather, pair_geometry
 from .physics.free_surface import free_surface_mask, surface_density_ratio
@@ -38,12 +38,14 @@ class StepConfig:
     """Static structure of a step: changing any field recompiles.
 
     neighbours: grid and capacities; turbulence: SPS term on; ppe_maxiter:
-    CG iteration cap.
+    CG iteration cap; paddle: the piston wavemaker's motion (``"exact"`` or
+    ``"linear"``, see :mod:`isph_jax.wavemaker`), or None for no paddle.
     """
 
     neighbours: NeighbourSpec
     turbulence: bool
     ppe_maxiter: int
+    paddle: str | None = None
 
 
 class StepInfo(NamedTuple):
@@ -89,10 +91,30 @@ def _density(r):
     return jnp.ones(r.shape[:1], r.dtype)
 
 
-def predictor(config: StepConfig, r, u, idx, particles: Particles, params: Params, dt):
-    """Step 2: ``u* = u + dt (g + nu lap u + div(tau)/rho)``, ``r* = r + dt u*`` for fluid; walls stay.
+def paddle_motion(config: StepConfig, t, particles: Particles, params: Params):
+    """Positions ``[n, 2]``, velocities ``[n, 2]`` and accelerations ``[n, 2]`` of the paddle particles at ``t``.
 
-    Returns ``(u_star, r_star, acc)`` with ``acc`` the predictor acceleration (for the time step).
+    Zero velocity and acceleration (and the rest position) for every other particle.
+    """
+    g = -params.gravity[1]
+    H, h0 = params.wave_height, params.still_depth
+    t = jnp.asarray(t, H.dtype)
+    ex = jnp.array([1.0, 0.0], H.dtype)
+    on = particles.paddle[:, None]
+    x = wavemaker.paddle_position(t, H, h0, g, config.paddle)
+    v = wavemaker.paddle_velocity(t, H, h0, g, config.paddle)
+    a = wavemaker.paddle_acceleration(t, H, h0, g, config.paddle)
+    return particles.rest_position + jnp.where(on, x * ex, 0.0), jnp.where(on, v * ex, 0.0), jnp.where(on, a * ex, 0.0)
+
+
+def predictor(config: StepConfig, r, u, idx, particles: Particles, params: Params, t, dt):
+    """Step 2: ``u* = u + dt (g + nu lap u + div(tau)/rho)``, ``r* = r + dt u*`` for fluid.
+
+    Fixed walls stay; paddle particles move to their position and velocity at
+    ``t + dt``, so that the wall velocity enters the divergence of the PPE at
+    r* and the corrector (section 7). Returns ``(u_star, r_star, acc,
+    body_accel)`` with ``acc`` the predictor acceleration (for the time step)
+    and ``body_accel`` ``[n, 2]`` the acceleration of the boundary particles at t + dt.
     """
     fluid, mass, h = particles.fluid, params.mass, params.h
     pairs = pair_geometry(r, idx, h, config.neighbours.periodic_length)
@@ -107,11 +129,22 @@ def predictor(config: StepConfig, r, u, idx, particles: Particles, params: Param
     acc = jnp.where(fluid[:, None], acc, 0.0)
     u_star = jnp.where(fluid[:, None], u + dt * acc, u)
     r_star = jnp.where(fluid[:, None], r + dt * u_star, r)
-    return u_star, r_star, acc
+    body_accel = jnp.zeros_like(r)
+    if config.paddle is not None:
+        r_b, u_b, body_accel = paddle_motion(config, t + dt, particles, params)
+        moving = particles.paddle[:, None]
+        r_star = jnp.where(moving, r_b, r_star)
+        u_star = jnp.where(moving, u_b, u_star)
+    return u_star, r_star, acc, body_accel
 
 
-def pressure_system(config: StepConfig, r_star, u_star, idx, particles: Particles, params: Params, dt):
-    """Steps 3-5 up to the solve: summation density, free surface and the PPE at r*."""
+def pressure_system(config: StepConfig, r_star, u_star, idx, particles: Particles, params: Params, dt, body_accel):
+    """Steps 3-5 up to the solve: summation density, free surface and the PPE at r*.
+
+    ``body_accel`` ``[n, 2]``: acceleration of each boundary particle (the
+    paddle's); a dummy neighbour on an accelerating body takes the pressure
+    extension of that body's frame, ``rho_w (g - a_j) . (r_j - r_i)``.
+    """
     fluid, dummy, mass, h = particles.fluid, particles.dummy, params.mass, params.h
     rho = params.density * _density(r_star)
     pairs = pair_geometry(r_star, idx, h, config.neighbours.periodic_length)
@@ -128,11 +161,14 @@ def pressure_system(config: StepConfig, r_star, u_star, idx, particles: Particle
     source = ppe_source(div, rho_star, rho, dt, gamma, truncated)
     coeff = laplacian_coefficients(pairs, rho, mass, h) / params.laplacian_factor
     # A dummy neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
-    offset = jnp.where(gather(dummy, idx), params.density * jnp.sum(-pairs.dx * params.gravity, axis=-1), 0.0)
+    g_eff = gather(params.gravity - body_accel, idx)
+    offset = jnp.where(gather(dummy, idx), params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)
     return PressureSystem(pairs, coeff, source, ~dummy & ~surface, surface, offset)
 
 
-def pressure_solve(config: StepConfig, system: PressureSystem, p0, r_star, particles: Particles, params: Params):
+def pressure_solve(
+    config: StepConfig, system: PressureSystem, p0, r_star, particles: Particles, params: Params, body_accel
+):
     """Step 5: CG solve from ``p0``; dummies then take their wall pressure. Returns ``(p, residual)``."""
     dummy = particles.dummy
     solved = solve_pressure(
@@ -146,7 +182,7 @@ def pressure_solve(config: StepConfig, system: PressureSystem, p0, r_star, parti
         params.ppe_tol,
         config.ppe_maxiter,
     )
-    p = dummy_pressure(solved.pressure, particles.mirror, dummy, r_star, params.density, params.gravity)
+    p = dummy_pressure(solved.pressure, particles.mirror, dummy, r_star, params.density, params.gravity - body_accel)
     return p, solved.residual
 
 
@@ -175,9 +211,9 @@ def make_step(config: StepConfig):
     def step(state: State, particles: Particles, params: Params, dt):
         r, u = state.position, state.velocity
         idx, overflow, outside = neighbours.update(r, config.neighbours)
-        u_star, r_star, acc = predictor(config, r, u, idx, particles, params, dt)
-        system = pressure_system(config, r_star, u_star, idx, particles, params, dt)
-        p, residual = pressure_solve(config, system, state.pressure, r_star, particles, params)
+        u_star, r_star, acc, body_accel = predictor(config, r, u, idx, particles, params, state.time, dt)
+        system = pressure_system(config, r_star, u_star, idx, particles, params, dt, body_accel)
+        p, residual = pressure_solve(config, system, state.pressure, r_star, particles, params, body_accel)
         u_new, r_new, dt_next = corrector(system, p, r, u, u_star, r_star, acc, particles, params, dt)
 
         finite = jnp.all(jnp.isfinite(u_new)) & jnp.all(jnp.isfinite(p)) & jnp.isfinite(residual)

@@ -43,7 +43,7 @@ def with_section(family: str, section: str, **values: Any) -> dict[str, Any]:
 
 def test_builtin_scenes_listed_with_descriptions() -> None:
     scenes = builtin_scenes()
-    assert set(scenes) == {"still-water", "dam-break", "poiseuille"}
+    assert set(scenes) == {"still-water", "dam-break", "poiseuille", "steep-solid", "mild-solid", "solitary-flat"}
     assert all(isinstance(d, str) and d and "\n" not in d for d in scenes.values())
 
 
@@ -137,6 +137,7 @@ def test_toml_round_trip(name: str, tmp_path: Path) -> None:
         "dtype",
         "description",
         "geometry",
+        *(["wave"] if scene.wave else []),
         "physics",
         "numerics",
         "run",
@@ -221,7 +222,7 @@ def test_bad_files_are_scene_errors(tmp_path: Path) -> None:
             {"scene": "dam-break", "numeric": {"dp": 0.01}},
             (
                 "unknown section [numeric] (did you mean [numerics]?); "
-                "allowed sections: [geometry], [physics], [numerics], [run]"
+                "allowed sections: [geometry], [wave], [physics], [numerics], [run]"
             ),
         ),
         ({"scene": "dam-break", "dp": 0.01}, "unknown key 'dp' (did you mean 'numerics.dp'?); allowed top-level keys:"),
@@ -230,7 +231,7 @@ def test_bad_files_are_scene_errors(tmp_path: Path) -> None:
             {"scene": "dambreak"},
             (
                 "unknown scene family 'dambreak' (did you mean 'dam-break'?); "
-                "built-in families: dam-break, poiseuille, still-water"
+                "built-in families: dam-break, mild-solid, poiseuille, solitary-flat, steep-solid, still-water"
             ),
         ),
         ({"name": "x"}, "missing key 'scene'"),

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .. import wavemaker
+from ..runup import Beach
 from ..state import Kind
 
 
@@ -43,7 +45,10 @@ class Layout:
     surface ``[n, 2]``: for boundary particles the nearest point of the solid
     surface (for fluid particles their own position);
     bounds ``((xmin, xmax), (zmin, zmax))`` of the domain; periodic_length in x
-    or None; built: the scene lengths as realised on the lattice.
+    or None; built: the scene lengths as realised on the lattice; paddle
+    ``[n]`` bool or None: the boundary particles of the piston wavemaker;
+    beach: the plane beach on which runup is measured, or None; still_depth:
+    the still-water depth of a flume [m], or None.
     """
 
     position: np.ndarray
@@ -56,6 +61,9 @@ class Layout:
     periodic_length: float | None = None
     built: dict | None = None
     """The geometry as built (lengths snapped to the lattice), e.g. ``{"water_depth": 0.2047}``."""
+    paddle: np.ndarray | None = None
+    beach: Beach | None = None
+    still_depth: float | None = None
 
     @property
     def n_fluid(self) -> int:
@@ -180,11 +188,13 @@ def container(vertices: np.ndarray, dp: float, h: float, arrangement: str, spaci
 
 
 def assemble(
-    fluid, walls, layer, surface, bounds, fluid_pressure=None, wall_pressure=None, periodic_length=None
+    fluid, walls, layer, surface, bounds, fluid_pressure=None, wall_pressure=None, periodic_length=None, body=None
 ) -> Layout:
-    """Fluid first, then boundary particles; dummies mirror their nearest wall particle.
+    """Fluid first, then boundary particles; dummies mirror their nearest wall particle of the same body.
 
-    ``surface`` ``[nb, 2]``: nearest point of the solid surface to each boundary particle.
+    ``surface`` ``[nb, 2]``: nearest point of the solid surface to each boundary
+    particle; ``body`` ``[nb]`` int or None: which rigid body each boundary
+    particle belongs to (the paddle moves against the bed).
     """
     nf, nb = len(fluid), len(walls)
     kind = np.concatenate([np.full(nf, Kind.FLUID), np.where(layer == 0, Kind.WALL, Kind.DUMMY)]).astype(np.int8)
@@ -192,10 +202,13 @@ def assemble(
     mirror = np.arange(nf + nb, dtype=np.int32)
     wall_idx = np.flatnonzero(kind == Kind.WALL)
     dummy_idx = np.flatnonzero(kind == Kind.DUMMY)
-    if len(dummy_idx):
-        tree = cKDTree(position[wall_idx])
-        _, nearest = tree.query(position[dummy_idx])
-        mirror[dummy_idx] = wall_idx[nearest]
+    body_of = np.concatenate([np.full(nf, -1), np.zeros(nb, int) if body is None else np.asarray(body)])
+    for b in np.unique(body_of[nf:]):
+        walls_b = wall_idx[body_of[wall_idx] == b]
+        dummies_b = dummy_idx[body_of[dummy_idx] == b]
+        if len(dummies_b) and len(walls_b):
+            _, nearest = cKDTree(position[walls_b]).query(position[dummies_b])
+            mirror[dummies_b] = walls_b[nearest]
     pressure = np.zeros(nf + nb)
     if fluid_pressure is not None:
         pressure[:nf] = fluid_pressure
@@ -278,10 +291,105 @@ def build_poiseuille(scene) -> Layout:
     return dataclasses.replace(layout, built={"channel_length": length, "channel_height": height})
 
 
+def flume_extent(scene) -> tuple[float, float | None]:
+    """``(x_left, crest_x)``: the left wall of a flume and, for a profile start, the crest at t = 0 [m].
+
+    Paddle start: the paddle's rest position x = 0, no crest. Profile start:
+    the crest at ``wave.crest_x`` (0 = auto: where the front has fallen to 1 %
+    of H at the toe, or the tail length from x = 0 on a flat flume) and the
+    wall ``wave.tail_length`` behind it (0 = auto: where the tail has fallen to 1 % of H).
+    """
+    g, w = scene.geometry, scene.wave
+    if w.generation == "paddle":
+        return 0.0, None
+    h0 = g.still_depth
+    H = w.height_ratio * h0
+    extent = float(wavemaker.profile_extent(H, h0))
+    tail = w.tail_length or extent
+    if w.crest_x:
+        crest = w.crest_x
+    elif "slope_cot" in g:
+        crest = g.flat_length - extent
+    else:
+        crest = tail
+    return crest - tail, crest
+
+
+def build_flume(scene) -> Layout:
+    """A wave flume: flat bed, optional plane slope 1:s to the end, still water h0, paddle or profile start.
+
+    The solid surface is one polyline (left wall, bed, slope, end wall), so
+    the wall and dummy layers follow the slope without gaps. With a paddle,
+    the boundary particles behind the left wall above the bed form the paddle
+    body (they slide over the bed's particles, which extend under them).
+    With a profile start the fluid fills the lattice below ``h0 + eta(x)``
+    with the first-order solitary velocity field and hydrostatic pressure
+    under the local surface.
+    """
+    g, w, n = scene.geometry, scene.wave, scene.numerics
+    dp, h, arrangement = n.dp, n.h_over_dp * n.dp, n.lattice
+    h0 = g.still_depth
+    H = w.height_ratio * h0
+    grav = abs(scene.physics.gravity[1])
+    rho = scene.physics.density
+    spacing = fitted_spacing(dp, arrangement, h0)
+    ax, az = spacing
+    x_left, crest = flume_extent(scene)
+    x_left = round(x_left / ax) * ax
+    end = x_left + snap(g.flume_length - x_left, ax)
+    if "slope_cot" in g:
+        toe, cot = g.flat_length, g.slope_cot
+        z_end = (end - toe) / cot
+        beach = Beach(toe_x=toe, slope_cot=cot, end_x=end, still_depth=h0)
+        bed = [[toe, 0.0], [end, z_end]]
+    else:
+        z_end, beach, bed = 0.0, None, [[end, 0.0]]
+    top = max(snap(2.0 * h0, az), z_end)
+    vertices = [[x_left, top], [x_left, 0.0], *bed]
+    if z_end < top - 1e-9 * dp:
+        vertices.append([end, top])
+    inside, walls, layer, nearest = container(np.array(vertices), dp, h, arrangement, spacing)
+    x, z = inside[:, 0], inside[:, 1]
+    if crest is None:
+        surface = np.full(len(inside), h0)
+        u = np.zeros_like(inside)
+    else:
+        eta, ux, uz = (np.asarray(a) for a in wavemaker.solitary_profile(x, z, crest, H, h0, grav))
+        surface = h0 + eta
+        u = np.stack([ux, uz], axis=1)
+    keep = z < surface
+    fluid = inside[keep]
+    fluid_p = hydrostatic(fluid[:, 1], surface[keep], rho, grav)
+    wall_surface = (
+        h0 if crest is None else h0 + np.asarray(wavemaker.solitary_profile(walls[:, 0], 0.0, crest, H, h0, grav)[0])
+    )
+    wall_p = hydrostatic(walls[:, 1], wall_surface, rho, grav)
+    paddle = None
+    body = None
+    if w.generation == "paddle":
+        body = ((walls[:, 0] < x_left) & (walls[:, 1] > 0.0)).astype(int)
+    band = boundary_band(h, dp)
+    bounds = ((x_left - band - h, end + band + h), (-band - h, 1.5 * top + band))
+    layout = assemble(fluid, walls, layer, nearest, bounds, fluid_p, wall_p, body=body)
+    velocity = np.zeros_like(layout.position)
+    velocity[: len(fluid)] = u[keep]
+    if body is not None:
+        paddle = np.concatenate([np.zeros(len(fluid), bool), body == 1])
+    built = {"still_depth": h0, "flume_start": x_left, "flume_length": end, "flume_height": top}
+    if beach is not None:
+        built |= {"flat_length": beach.toe_x, "slope_cot": beach.slope_cot}
+    if crest is not None:
+        built["crest_x"] = crest
+    return dataclasses.replace(layout, velocity=velocity, built=built, paddle=paddle, beach=beach, still_depth=h0)
+
+
 BUILDERS = {
     "still-water": build_still_water,
     "dam-break": build_dam_break,
     "poiseuille": build_poiseuille,
+    "steep-solid": build_flume,
+    "mild-solid": build_flume,
+    "solitary-flat": build_flume,
 }
 
 

@@ -36,12 +36,15 @@ from typing import Any, Literal
 
 import tomli_w
 
-Kind = Literal["float", "int", "bool", "vec2", "str", "choice"]
+Kind = Literal["float", "int", "bool", "vec2", "floats", "str", "choice"]
 """Value kinds: finite float, integer, boolean, 2-vector of finite floats,
-free string, and a string from a fixed set of choices."""
+list of finite floats (possibly empty), free string, and a string from a
+fixed set of choices."""
 
-SECTIONS: tuple[str, ...] = ("geometry", "physics", "numerics", "run")
-"""Section names, in the order they are written out."""
+SECTIONS: tuple[str, ...] = ("geometry", "wave", "physics", "numerics", "run")
+"""Section names, in the order they are written out. ``[geometry]`` and
+``[wave]`` hold the family's own fields (``[wave]`` is empty, and not
+written out, for families without a wave)."""
 
 DTYPES: tuple[str, ...] = ("float64", "float32")
 
@@ -99,7 +102,8 @@ UNIT_OPEN_CLOSED = Range(0, 1, lo_open=True)
 class Field:
     """One scene field: its name, kind, default, documentation and limits.
 
-    ``bounds`` applies to ``float`` and ``int`` fields, ``choices`` to
+    ``bounds`` applies to ``float`` and ``int`` fields (and to every element
+    of ``floats`` fields), ``choices`` to
     ``choice`` fields.  A geometry field whose ``unit`` is ``"m"`` is a
     length and must span at least two particles (``>= 2 * numerics.dp``).
     """
@@ -119,6 +123,8 @@ class Field:
             return f"{self.bounds or Range()}{unit}"
         if self.kind == "vec2":
             return f"2 finite numbers{unit}"
+        if self.kind == "floats":
+            return f"a list of numbers, each {self.bounds or Range()}{unit}"
         if self.kind == "bool":
             return "true | false"
         if self.kind == "choice":
@@ -209,8 +215,8 @@ _DEFAULTABLE = {"dtype"} | {f"{s}.{f.name}" for s, fs in COMMON_FIELDS.items() f
 class Family:
     """A scene family: its geometry fields, default changes and cross-checks.
 
-    ``geometry`` declares the family's ``[geometry]`` fields (with their
-    defaults).  ``defaults`` maps dotted common field names (``"numerics.dp"``,
+    ``geometry`` and ``wave`` declare the family's ``[geometry]`` and
+    ``[wave]`` fields (with their defaults).  ``defaults`` maps dotted common field names (``"numerics.dp"``,
     ``"dtype"``) to this family's default.  ``check`` receives a scene whose
     fields are all typed and in range and yields one line per cross-field
     problem; the common cross-checks run in addition.  Register a family as
@@ -221,11 +227,13 @@ class Family:
     geometry: tuple[Field, ...]
     defaults: Mapping[str, Any] = field(default_factory=dict)
     check: Callable[[Scene], Iterable[str]] | None = None
+    wave: tuple[Field, ...] = ()
 
     def __post_init__(self) -> None:
-        names = [f.name for f in self.geometry]
-        if len(set(names)) != len(names):
-            raise ValueError(f"duplicate geometry field names in {names}")
+        for section in ("geometry", "wave"):
+            names = [f.name for f in getattr(self, section)]
+            if len(set(names)) != len(names):
+                raise ValueError(f"duplicate {section} field names in {names}")
         unknown = sorted(set(self.defaults) - _DEFAULTABLE)
         if unknown:
             raise ValueError(f"family defaults for unknown fields: {', '.join(unknown)}")
@@ -233,7 +241,9 @@ class Family:
 
     def fields(self, section: str) -> tuple[Field, ...]:
         """The fields of ``section`` (one of :data:`SECTIONS`) for this family."""
-        return self.geometry if section == "geometry" else COMMON_FIELDS[section]
+        if section in ("geometry", "wave"):
+            return getattr(self, section)
+        return COMMON_FIELDS[section]
 
 
 class Section(Mapping[str, Any]):
@@ -294,6 +304,7 @@ class Scene:
     dtype: str
     description: str
     geometry: Section
+    wave: Section
     physics: Section
     numerics: Section
     run: Section
@@ -308,7 +319,9 @@ class Scene:
             "description": self.description,
         }
         for section in SECTIONS:
-            out[section] = {k: list(v) if isinstance(v, tuple) else v for k, v in getattr(self, section).items()}
+            values = getattr(self, section)
+            if values or section != "wave":
+                out[section] = {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
         return out
 
     def replace(self, **overrides: Any) -> Scene:
@@ -384,6 +397,13 @@ def _check(f: Field, value: Any) -> Any:
         if not all(_is_number(v) and math.isfinite(v) for v in value):
             raise _Problem(f"expected a 2-vector of finite numbers, {example}{unit}")
         return (float(value[0]), float(value[1]))
+    if f.kind == "floats":
+        if not isinstance(value, (list, tuple)) or not all(_is_number(v) and math.isfinite(v) for v in value):
+            raise _Problem(f"expected a list of finite numbers, e.g. [1.0, 2.5]{unit}")
+        bad = [v for v in value if f.bounds is not None and v not in f.bounds]
+        if bad:
+            raise _Problem(f"every element must be {f.bounds}{unit}; {_fmt(bad)} is not")
+        return tuple(float(v) for v in value)
     if not isinstance(value, str):
         raise _Problem("expected a string")
     if f.kind == "choice" and value not in f.choices:
@@ -400,10 +420,10 @@ def _parse_text(f: Field, text: str) -> Any:
             return float(s)
         if f.kind == "int":
             return int(s)
-        if f.kind == "vec2":
+        if f.kind in ("vec2", "floats"):
             if s[:1] in "[(" and s[-1:] in "])":
                 s = s[1:-1]
-            return [float(part) for part in s.split(",")]
+            return [float(part) for part in s.split(",") if part.strip() or f.kind == "vec2"]
     except ValueError:
         return text
     if f.kind == "bool" and s.lower() in ("true", "false"):
@@ -427,6 +447,8 @@ def _section_list() -> str:
 
 def _unknown_section_key(section: str, key: str, family: Family) -> str:
     names = sorted(f.name for f in family.fields(section))
+    if not names:
+        return f"unknown key '{section}.{key}': this scene family has no [{section}] fields"
     hint = _hint(key, names, lambda m: f"'{section}.{m}'")
     return f"unknown key '{section}.{key}'{hint}; allowed keys in [{section}]: {', '.join(names)}"
 
@@ -693,6 +715,7 @@ def describe_fields(family: str) -> list[tuple[str, str, Any, str, str]]:
         "int": "int",
         "bool": "bool",
         "vec2": "[float, float]",
+        "floats": "[float, ...]",
         "str": "string",
         "choice": "string",
     }
@@ -791,6 +814,119 @@ def _poiseuille_checks(scene: Scene) -> Iterator[str]:
         )
 
 
+def _wave_fields(height_ratio: float, gauges: tuple[float, ...]) -> tuple[Field, ...]:
+    """The ``[wave]`` section of the flume families (PHYSICS.md section 7)."""
+    return (
+        Field(
+            "height_ratio",
+            "float",
+            height_ratio,
+            "solitary wave height over still depth, H/h0 (a solitary wave cannot exceed about 0.8)",
+            bounds=Range(0, 0.8, lo_open=True),
+        ),
+        Field(
+            "generation",
+            "choice",
+            "paddle",
+            "paddle: a piston wavemaker at x = 0 makes the wave; "
+            "profile: start from the first-order solitary wave (no paddle, shorter run)",
+            choices=("paddle", "profile"),
+        ),
+        Field(
+            "paddle_motion",
+            "choice",
+            "exact",
+            "paddle trajectory: the implicit Rayleigh relation solved by Newton, or its explicit linearisation",
+            choices=("exact", "linear"),
+        ),
+        Field(
+            "crest_x",
+            "float",
+            0.0,
+            "profile start: x of the crest at t = 0; 0 = the front falls to 1 % of H at the toe "
+            "(flat flume: the crest one tail length from x = 0)",
+            unit="m",
+            bounds=Range(),
+        ),
+        Field(
+            "tail_length",
+            "float",
+            0.0,
+            "profile start: water kept behind the crest (the flume starts there); 0 = to 1 % of H",
+            unit="m",
+            bounds=NON_NEGATIVE,
+        ),
+        Field("gauges", "floats", gauges, "x positions of the wave gauges (surface elevation series)", unit="m"),
+    )
+
+
+def _flume_fields(flat_length: float | None, slope_cot: float | None, flume_length: float) -> tuple[Field, ...]:
+    fields = [length("still_depth", 0.21, "still-water depth h0")]
+    if flat_length is not None:
+        fields += [
+            length(
+                "flat_length", flat_length, "flat bed from the paddle's rest position (x = 0) to the toe of the slope"
+            ),
+            Field("slope_cot", "float", slope_cot, "beach slope 1:s, s = cot phi", bounds=Range(0.5, 100.0)),
+        ]
+    doc = "x of the end of the flume (the beach runs up to it)" if flat_length is not None else "length of the flume"
+    fields.append(length("flume_length", flume_length, doc))
+    return tuple(fields)
+
+
+def _flume_checks(scene: Scene) -> Iterator[str]:
+    """Cross-checks of the flume families: the paddle stays on the flat bed, gauges lie in the water."""
+    from .. import wavemaker
+    from .build import flume_extent
+
+    g, w, n = scene.geometry, scene.wave, scene.numerics
+    h0 = g.still_depth
+    H = w.height_ratio * h0
+    h = n.h_over_dp * n.dp
+    sloped = "slope_cot" in g
+    end = g.flume_length
+    if sloped:
+        if g.flat_length >= end:
+            yield (
+                f"geometry.flat_length = {_fmt(g.flat_length)} is not below geometry.flume_length = "
+                f"{_fmt(end)}: the slope must start inside the flume"
+            )
+            return
+        if (end - g.flat_length) / g.slope_cot <= h0:
+            yield (
+                f"geometry.flume_length = {_fmt(end)}: the slope 1:{_num(g.slope_cot)} from x = "
+                f"{_num(g.flat_length)} ends {_num((end - g.flat_length) / g.slope_cot)} m high, "
+                f"not above the still water (geometry.still_depth = {_fmt(h0)}); lengthen the flume"
+            )
+    reach = g.flat_length if sloped else end
+    x_left, crest = flume_extent(scene)
+    if w.generation == "paddle":
+        stroke = float(wavemaker.stroke(H, h0))
+        if stroke + 2 * h > reach:
+            where = "geometry.flat_length" if sloped else "geometry.flume_length"
+            yield (
+                f"{where} = {_fmt(reach)}: the paddle stroke S = 4 sqrt(H (H + h0) / 3) = {_num(stroke)} m "
+                f"for wave.height_ratio = {_fmt(w.height_ratio)} (plus 2h = {_num(2 * h)} m) must fit on the flat bed"
+            )
+        lo = stroke + 2 * h
+        lo_text = f"the paddle's travel plus 2h, {_num(lo)} m"
+    else:
+        if crest >= reach:
+            yield (
+                f"wave.crest_x = {_fmt(w.crest_x)}: the crest (at x = {_num(crest)} m) must start on the flat "
+                f"bed, below {_num(reach)} m"
+            )
+        lo = x_left + 2 * h
+        lo_text = f"the flume start plus 2h, {_num(lo)} m"
+    hi = end - 2 * h
+    bad = [x for x in w.gauges if not lo < x < hi]
+    if bad:
+        yield (
+            f"wave.gauges = {_fmt(list(w.gauges))}: {_fmt(bad)} outside the water; gauges must lie between "
+            f"{lo_text}, and the flume end minus 2h, {_num(hi)} m"
+        )
+
+
 FAMILIES: dict[str, Family] = {
     "still-water": Family(
         description="a rectangular tank of water at rest (hydrostatic test)",
@@ -828,6 +964,42 @@ FAMILIES: dict[str, Family] = {
             "run.output_interval": 0.05,
         },
         check=_poiseuille_checks,
+    ),
+    "steep-solid": Family(
+        description="a solitary wave running up a solid 1:2.08 beach (flat bed 2.07 m, h0 = 0.21 m)",
+        geometry=_flume_fields(2.07, 2.08, 3.0),
+        wave=_wave_fields(0.163, (0.5, 1.0, 2.0)),
+        defaults={
+            "numerics.dp": 0.01,
+            "numerics.dt_max": 1.0e-3,
+            "run.t_end": 4.5,
+            "run.output_interval": 0.02,
+        },
+        check=_flume_checks,
+    ),
+    "mild-solid": Family(
+        description="a solitary wave breaking on and running up a solid 1:20 beach (flat bed 2.0 m, h0 = 0.21 m)",
+        geometry=_flume_fields(2.0, 20.0, 10.0),
+        wave=_wave_fields(0.28, (0.5, 1.0, 2.0)),
+        defaults={
+            "numerics.dp": 0.01,
+            "numerics.dt_max": 1.0e-3,
+            "run.t_end": 8.0,
+            "run.output_interval": 0.02,
+        },
+        check=_flume_checks,
+    ),
+    "solitary-flat": Family(
+        description="a solitary wave travelling along a flat flume (propagation check)",
+        geometry=_flume_fields(None, None, 6.0),
+        wave=_wave_fields(0.2, (1.5, 3.0, 4.5)),
+        defaults={
+            "numerics.dp": 0.01,
+            "numerics.dt_max": 1.0e-3,
+            "run.t_end": 4.5,
+            "run.output_interval": 0.01,
+        },
+        check=_flume_checks,
     ),
 }
 """Scene families by name; add entries to register new families."""
