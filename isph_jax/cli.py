@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-DEFAULT_SCENE = "dam-break"
+DEFAULT_SCENE = "steep-solid-coarse"
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -43,14 +43,22 @@ def with_section(family: str, section: str, **values: Any) -> dict[str, Any]:
 
 def test_builtin_scenes_listed_with_descriptions() -> None:
     scenes = builtin_scenes()
-    assert set(scenes) == {"still-water", "dam-break", "poiseuille", "steep-solid", "mild-solid", "solitary-flat"}
+    assert set(scenes) == {
+        "still-water",
+        "dam-break",
+        "poiseuille",
+        "steep-solid",
+        "steep-solid-coarse",
+        "mild-solid",
+        "solitary-flat",
+    }
     assert all(isinstance(d, str) and d and "\n" not in d for d in scenes.values())
 
 
 @pytest.mark.parametrize("name", sorted(builtin_scenes()))
 def test_every_builtin_loads(name: str) -> None:
     scene = load_scene(name)
-    assert scene.family == name
+    assert scene.family in FAMILIES
     assert scene.name == name
     assert scene.description == builtin_scenes()[name]
     assert scene.dtype == "float64"
@@ -81,9 +89,12 @@ def test_family_defaults_apply() -> None:
 def test_builtin_files_only_hold_non_default_values() -> None:
     from importlib import resources
 
+    # A built-in named after its family shows the family defaults; variants (other names) may set fields.
     for name in builtin_scenes():
         text = (resources.files("isph_jax.scene") / "builtin" / f"{name}.toml").read_text()
-        assert set(tomllib.loads(text)) <= {"scene", "description"}
+        raw = tomllib.loads(text)
+        if raw["scene"] == name:
+            assert set(raw) <= {"scene", "description"}
 
 
 def test_scene_is_immutable_with_attribute_and_item_access() -> None:

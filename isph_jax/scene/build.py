@@ -291,6 +291,10 @@ def build_poiseuille(scene) -> Layout:
     return dataclasses.replace(layout, built={"channel_length": length, "channel_height": height})
 
 
+SPLASH_HEIGHT = 10.0
+"""Height of the computational domain above a flume's walls, in still depths."""
+
+
 def flume_extent(scene) -> tuple[float, float | None]:
     """``(x_left, crest_x)``: the left wall of a flume and, for a profile start, the crest at t = 0 [m].
 
@@ -349,32 +353,29 @@ def build_flume(scene) -> Layout:
     if z_end < top - 1e-9 * dp:
         vertices.append([end, top])
     inside, walls, layer, nearest = container(np.array(vertices), dp, h, arrangement, spacing)
-    x, z = inside[:, 0], inside[:, 1]
-    if crest is None:
-        surface = np.full(len(inside), h0)
-        u = np.zeros_like(inside)
-    else:
+
+    def water_line(x, z):
+        """Surface elevation and initial velocity ``[n, 2]`` at points (x, z)."""
+        if crest is None:
+            return np.full(len(x), h0), np.zeros((len(x), 2))
         eta, ux, uz = (np.asarray(a) for a in wavemaker.solitary_profile(x, z, crest, H, h0, grav))
-        surface = h0 + eta
-        u = np.stack([ux, uz], axis=1)
-    keep = z < surface
+        return h0 + eta, np.stack([ux, uz], axis=1)
+
+    surface, u = water_line(inside[:, 0], inside[:, 1])
+    keep = inside[:, 1] < surface
     fluid = inside[keep]
     fluid_p = hydrostatic(fluid[:, 1], surface[keep], rho, grav)
-    wall_surface = (
-        h0 if crest is None else h0 + np.asarray(wavemaker.solitary_profile(walls[:, 0], 0.0, crest, H, h0, grav)[0])
-    )
-    wall_p = hydrostatic(walls[:, 1], wall_surface, rho, grav)
-    paddle = None
-    body = None
-    if w.generation == "paddle":
-        body = ((walls[:, 0] < x_left) & (walls[:, 1] > 0.0)).astype(int)
+    wall_p = hydrostatic(walls[:, 1], water_line(walls[:, 0], np.zeros(len(walls)))[0], rho, grav)
+    # The paddle body: boundary particles behind the left wall, above the bed.
+    body = ((walls[:, 0] < x_left) & (walls[:, 1] > 0.0)).astype(int) if w.generation == "paddle" else None
     band = boundary_band(h, dp)
-    bounds = ((x_left - band - h, end + band + h), (-band - h, 1.5 * top + band))
+    # Room above the walls for splash: breaking waves throw droplets up at a few m/s (a
+    # 6 m/s droplet rises 1.8 m = 9 h0 at h0 = 0.21 m); higher still stops the run (LEFT_DOMAIN).
+    bounds = ((x_left - band - h, end + band + h), (-band - h, top + SPLASH_HEIGHT * h0))
     layout = assemble(fluid, walls, layer, nearest, bounds, fluid_p, wall_p, body=body)
     velocity = np.zeros_like(layout.position)
     velocity[: len(fluid)] = u[keep]
-    if body is not None:
-        paddle = np.concatenate([np.zeros(len(fluid), bool), body == 1])
+    paddle = None if body is None else np.concatenate([np.zeros(len(fluid), bool), body == 1])
     built = {"still_depth": h0, "flume_start": x_left, "flume_length": end, "flume_height": top}
     if beach is not None:
         built |= {"flat_length": beach.toe_x, "slope_cot": beach.slope_cot}
