@@ -16,7 +16,16 @@ def test_default_run_writes_both_outputs(tmp_path):
     proc = _cli("run", "--out", str(out), "--quiet")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "ok" and summary["scene"] == "dam-break"
+    assert summary["status"] == "ok" and summary["scene"] == "steep-solid-coarse"
+    # The default scene is a solitary wave on the steep beach: runup next to the laws.
+    for key in ("runup_m", "runup_over_h0", "runup_time_s", "H", "h0", "slope_cot", "breaking_expected"):
+        assert key in summary
+    assert summary["breaking_expected"] is False
+    assert "Li & Raichlen (2001)" in proc.stdout and "runup R = " in proc.stdout
+    runup = (out / "runup.csv").read_text().splitlines()
+    assert runup[0] == "time_s,runup_m" and len(runup) == summary["frames"] + 1
+    gauges = (out / "gauges.csv").read_text().splitlines()
+    assert gauges[0] == "time_s,eta_m_at_x=0.5,eta_m_at_x=1,eta_m_at_x=2"
     for key in (
         "n_fluid",
         "n_boundary",

@@ -136,3 +136,36 @@ def test_poiseuille_developing_profile():
         z = frame.position[fluid, 1]
         exact = poiseuille_velocity(z, frame.time, L, F, nu)
         assert np.abs(frame.velocity[fluid, 0] - exact).max() < 0.02 * u_max
+
+
+def crest_time_and_height(t: np.ndarray, eta: np.ndarray) -> tuple[float, float]:
+    """Time and height of the largest sample of a gauge series, refined by the parabola through
+    it and its two neighbours (the series is sampled every output interval)."""
+    i = int(np.nanargmax(eta))
+    y0, y1, y2 = eta[i - 1 : i + 2]
+    off = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
+    return float(t[i] + off * (t[i + 1] - t[i])), float(y1 - 0.25 * (y0 - y2) * off)
+
+
+def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path):
+    """A paddle-made solitary wave, H/h0 = 0.2, h0 = 0.21 m, dp = 0.02 m (2100 fluid particles).
+
+    Gauges at 1.5 m (about 7 h0 from the paddle, where the wave has formed) and 3.0 m; the end wall
+    at 4 m reflects only the front, below 1e-4 H at the gauges while the crest passes.
+    """
+    scene = isph.load_scene(
+        "solitary-flat", dp=0.02, flume_length=4.0, gauges=[1.5, 3.0], t_end=3.5, output_interval=0.01
+    )
+    result = isph.run(scene, out=tmp_path / "run", keep_frames=False)
+    s = result.summary
+    assert s["status"] == "ok" and s["max_ppe_residual"] <= scene.numerics.ppe_max_residual
+    data = np.loadtxt(tmp_path / "run" / "gauges.csv", delimiter=",", skiprows=1)
+    H, h0 = s["H"], s["h0"]
+    t1, eta1 = crest_time_and_height(data[:, 0], data[:, 1])
+    t2, _ = crest_time_and_height(data[:, 0], data[:, 2])
+    # Height within 5 % of the target at the first gauge (measured 1.011 H; 0.97 H at dp = 0.01).
+    assert eta1 == pytest.approx(H, rel=0.05)
+    # Celerity within 3 % of sqrt(g (h0 + H)) between the gauges (measured -1.3 %); the crest
+    # times are good to about 1 ms (a tenth of the sampling interval), 0.1 % of the 0.97 s between them.
+    c = 1.5 / (t2 - t1)
+    assert c == pytest.approx(np.sqrt(G * (h0 + H)), rel=0.03)

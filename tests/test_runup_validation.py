@@ -1,0 +1,36 @@
+"""Runup on the study's solid slopes against the runup laws (slow: about an hour on two CPU cores).
+
+Run with ``pytest -m slow tests/test_runup_validation.py``; ``benchmarks/runup_laws.py`` runs the
+same cases and prints the full table. Paddle start, dp = 0.01 m (h0 / dp = 21).
+
+Tolerance: 15 % of the law. The laws themselves follow the laboratory runup to about 10 %
+(Synolakis 1987, Fig. 9 and 12; Li & Raichlen 2001), and at dp = 0.01 m the simulated runup is
+still changing with resolution: on the steep slope it rose by 13 % from dp = 0.02 to 0.01 m
+(benchmarks/runup_resolution.py), so a few per cent of discretisation error remain.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+import isph_jax as isph
+
+CASES = [
+    ("steep-solid", 0.1, "li_raichlen"),
+    ("steep-solid", 0.163, "li_raichlen"),
+    ("steep-solid", 0.25, "li_raichlen"),
+    ("mild-solid", 0.188, "synolakis_breaking"),
+    ("mild-solid", 0.28, "synolakis_breaking"),
+]
+T_END = {"steep-solid": 4.5, "mild-solid": 8.0}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("scene_name", "height_ratio", "law"), CASES)
+def test_runup_against_the_laws(scene_name, height_ratio, law):
+    scene = isph.load_scene(scene_name, dp=0.01, height_ratio=height_ratio, t_end=T_END[scene_name])
+    s = isph.run(scene, keep_frames=False).summary
+    assert s["status"] == "ok"
+    assert s["max_ppe_residual"] <= scene.numerics.ppe_max_residual
+    assert s["breaking_expected"] == (scene_name == "mild-solid")
+    assert s["runup_over_h0"] == pytest.approx(s["laws_runup_over_h0"][law], rel=0.15)
