@@ -164,9 +164,8 @@ def plot(entries: list[dict], path: Path) -> bool:
         a1.plot(dps, [e["runup_over_h0"] for e in es], "o-", label=f"{gen}, {dtype}")
         a2.loglog(dps, [e["wall_s"] for e in es], "o-", label=f"{gen}, {dtype}")
     laws = next((e["laws_runup_over_h0"] for e in entries if e.get("laws_runup_over_h0")), {})
-    for name, value in laws.items():
-        a1.axhline(value, ls=":", lw=1, color="gray")
-        a1.annotate(name, (a1.get_xlim()[0], value), fontsize=7, color="gray", va="bottom")
+    for (name, value), style in zip(laws.items(), [":", "--", "-."], strict=False):
+        a1.axhline(value, ls=style, lw=1, color="gray", label=f"law: {name}")
     a1.set_xlabel("dp [m]")
     a1.set_ylabel("R / h0")
     a1.set_xscale("log")

@@ -100,16 +100,17 @@ def bench(n_target: int, dtype: str, args: argparse.Namespace) -> dict:
     st = make_stages(config)
     r, u, dt = state.position, state.velocity, state.dt
     idx, _, _ = st["neighbours"](r)
-    u_star, r_star, acc = st["predictor"](r, u, idx, particles, params, dt)
-    system = st["ppe_setup"](r_star, u_star, idx, particles, params, dt)
-    p, residual = st["ppe_solve"](system, state.pressure, r_star, particles, params)
+    t = state.time
+    u_star, r_star, acc, body_accel = st["predictor"](r, u, idx, particles, params, t, dt)
+    system = st["ppe_setup"](r_star, u_star, idx, particles, params, dt, body_accel)
+    p, residual = st["ppe_solve"](system, state.pressure, r_star, particles, params, body_accel)
     block(p)
 
     calls = {
         "neighbours": lambda: block(st["neighbours"](r)),
-        "predictor": lambda: block(st["predictor"](r, u, idx, particles, params, dt)),
-        "ppe_setup": lambda: block(st["ppe_setup"](r_star, u_star, idx, particles, params, dt)),
-        "ppe_solve": lambda: block(st["ppe_solve"](system, state.pressure, r_star, particles, params)),
+        "predictor": lambda: block(st["predictor"](r, u, idx, particles, params, t, dt)),
+        "ppe_setup": lambda: block(st["ppe_setup"](r_star, u_star, idx, particles, params, dt, body_accel)),
+        "ppe_solve": lambda: block(st["ppe_solve"](system, state.pressure, r_star, particles, params, body_accel)),
         "corrector": lambda: block(st["corrector"](system, p, r, u, u_star, r_star, acc, particles, params, dt)),
         "step": lambda: block(step(state, particles, params, dt)),
     }
