@@ -90,6 +90,11 @@ def wave_report(s: dict) -> str:
             f"(H/h0 = {s['H_over_h0']:.3f} on a 1:{s['slope_cot']:g} slope; {regime} expected, threshold "
             f"H/h0 = {s['breaking_threshold_H_over_h0']:.3f})"
         )
+        if s.get("runup_at_beach_end"):
+            lines.append(
+                "  warning: the water reached the end of the beach face; the runup may be higher than measured "
+                "(lengthen geometry.flume_length)"
+            )
         lines.append(f"  {'law':34s} {'R/h0':>7s} {'R [m]':>8s} {'simulated/law':>14s}")
         for key, value in s["laws_runup_over_h0"].items():
             lines.append(

@@ -217,6 +217,7 @@ class WaveProbes:
         self.still_depth, self.z_top = still_depth, z_top
         self.times: list[float] = []
         self.runup: list[float] = []
+        self.runup_x: list[float] = []
         self.elevations: list[np.ndarray] = []
 
     def record(self, time: float, position, kind) -> None:
@@ -225,7 +226,9 @@ class WaveProbes:
         fluid = np.asarray(kind) == 0
         self.times.append(float(time))
         if self.beach is not None:
-            self.runup.append(runup_of_frame(position, fluid, self.beach, self.dp, self.h)[0])
+            r, i = runup_of_frame(position, fluid, self.beach, self.dp, self.h)
+            self.runup.append(r)
+            self.runup_x.append(float(position[i, 0]) if i >= 0 else float("nan"))
         if self.gauges:
             self.elevations.append(
                 gauge_elevations(
@@ -243,7 +246,12 @@ class WaveProbes:
         return [[t, *e.tolist()] for t, e in zip(self.times, self.elevations, strict=True)]
 
     def summary(self) -> dict:
-        """Maximum runup (and when), and each gauge's maximum elevation (and when)."""
+        """Maximum runup (and when), and each gauge's maximum elevation (and when).
+
+        ``runup_at_beach_end`` is true when the highest runup particle was within
+        the runup band of the end of the beach face: the water reached the top of
+        the modelled beach, so the true runup may be higher (lengthen the flume).
+        """
         out: dict = {}
         if self.beach is not None and self.runup:
             r = np.asarray(self.runup)
@@ -255,6 +263,7 @@ class WaveProbes:
                     "runup_m": float(r[i]),
                     "runup_over_h0": float(r[i] / self.still_depth),
                     "runup_time_s": self.times[i],
+                    "runup_at_beach_end": bool(self.runup_x[i] >= self.beach.end_x - RUNUP_BAND_DP * self.dp),
                 }
         if self.gauges and self.elevations:
             e = np.asarray(self.elevations)

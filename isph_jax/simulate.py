@@ -361,6 +361,9 @@ def run(
                 n_frames += 1
                 emit(state, n_frames)
                 cause = describe_flags(flags)
+                if flags & int(Flag.LEFT_DOMAIN):
+                    where = escaped_particles(state, particles, config, scene)
+                    cause += f" ({where})" if where else ""
                 summary.update(
                     _totals(steps, start, compile_time, max_res, sum_res, min_dt, max_dt, config, reallocations)
                 )
@@ -393,6 +396,38 @@ def run(
     if writer is not None:
         writer.write_summary(summary)
     return RunResult(scene, state, frames, summary, None if writer is None else writer.directory)
+
+
+def escaped_particles(state: State, particles: Particles, config: StepConfig, scene: Scene, show: int = 3) -> str:
+    """Which particles of ``state`` lie outside the neighbour grid, where and how fast, with a hint."""
+    spec = config.neighbours
+    r, u = np.asarray(state.position), np.asarray(state.velocity)
+    lo = np.asarray(spec.origin)
+    hi = lo + np.asarray(spec.cell_size) * np.asarray(spec.shape)
+    out = np.flatnonzero(np.any((r < lo) | (r >= hi), axis=1))
+    if not len(out):
+        return ""
+    sides = {
+        "left": r[out, 0] < lo[0],
+        "right": r[out, 0] >= hi[0],
+        "bottom": r[out, 1] < lo[1],
+        "top": r[out, 1] >= hi[1],
+    }
+    parts = []
+    for i in out[:show]:
+        side = next(k for k, v in sides.items() if v[list(out).index(i)])
+        parts.append(
+            f"particle {i} at x = {r[i, 0]:.4g} m, z = {r[i, 1]:.4g} m moving at ({u[i, 0]:.3g}, {u[i, 1]:.3g}) m/s through the {side} of the domain"
+        )
+    text = (
+        f"{len(out)} outside the domain x in [{lo[0]:.4g}, {hi[0]:.4g}] m, z in [{lo[1]:.4g}, {hi[1]:.4g}] m: "
+        + "; ".join(parts)
+    )
+    if "flume_length" in scene.geometry and sides["right"].any():
+        text += "; the water ran over the end of the flume: lengthen geometry.flume_length"
+    elif sides["top"].any():
+        text += "; a splash flew above the domain"
+    return text
 
 
 def wave_summary(scene: Scene, layout: Layout) -> dict:

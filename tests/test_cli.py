@@ -25,7 +25,7 @@ def test_default_run_writes_both_outputs(tmp_path):
     runup = (out / "runup.csv").read_text().splitlines()
     assert runup[0] == "time_s,runup_m" and len(runup) == summary["frames"] + 1
     gauges = (out / "gauges.csv").read_text().splitlines()
-    assert gauges[0] == "time_s,eta_m_at_x=0.5,eta_m_at_x=1,eta_m_at_x=2"
+    assert gauges[0] == "time_s,eta_m_at_x=1,eta_m_at_x=1.5,eta_m_at_x=2"
     for key in (
         "n_fluid",
         "n_boundary",

@@ -154,3 +154,20 @@ def test_gauge_reads_the_water_line_of_a_lattice_at_rest():
         0.4,
     )
     assert eta_d[0] == pytest.approx(eta[0], abs=1e-12)
+
+
+def test_probes_flag_runup_at_the_end_of_the_beach():
+    """Water that reaches the top of the modelled beach is reported (the runup may be higher)."""
+    pts = _water_on_beach(0.2)
+    probes = runup.WaveProbes(BEACH, (), BEACH.bed, DP, H, 1.0, 0.2, 0.6)
+    probes.record(0.0, pts, np.zeros(len(pts), int))
+    assert probes.summary()["runup_at_beach_end"] is False
+    # A sheet of water 2 particles thick along the whole face, up to its end at x = 2.
+    s = np.arange(0.0, np.hypot(1.0, 0.5), DP)
+    n = np.array([-1.0, 2.0]) / np.sqrt(5.0)
+    t = np.array([2.0, 1.0]) / np.sqrt(5.0)
+    sheet = np.array([[1.0, 0.0] + si * t + (k + 0.5) * DP * n for si in s for k in range(2)])
+    pos = np.concatenate([pts, sheet])
+    probes.record(0.1, pos, np.zeros(len(pos), int))
+    summary = probes.summary()
+    assert summary["runup_at_beach_end"] is True and summary["runup_time_s"] == 0.1

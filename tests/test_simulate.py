@@ -52,3 +52,23 @@ def test_progress_in_a_log_writes_a_line_per_tenth():
     lines = log.getvalue().splitlines()
     assert len(lines) == 10 and "\r" not in log.getvalue()
     assert lines[-1].startswith("[" + "#" * 24 + "]") and "t = 1.0000/1.0000 s" in lines[-1]
+
+
+def test_left_domain_message_says_where_and_why():
+    """A particle outside the grid is named with its position, velocity and side, with a flume hint."""
+    import jax.numpy as jnp
+
+    from isph_jax.simulate import escaped_particles
+
+    scene = isph.load_scene("steep-solid", dp=0.04)
+    sim = isph.prepare(scene)
+    assert escaped_particles(sim.state, sim.particles, sim.config, scene) == ""
+    r = np.asarray(sim.state.position).copy()
+    r[0] = [3.5, 0.3]  # beyond the end of the flume
+    u = np.zeros_like(r)
+    u[0] = [1.2, 0.1]
+    state = sim.state._replace(position=jnp.asarray(r), velocity=jnp.asarray(u))
+    text = escaped_particles(state, sim.particles, sim.config, scene)
+    assert text.startswith("1 outside the domain x in [")
+    assert "particle 0 at x = 3.5 m, z = 0.3 m moving at (1.2, 0.1) m/s through the right of the domain" in text
+    assert text.endswith("lengthen geometry.flume_length")

@@ -968,7 +968,7 @@ FAMILIES: dict[str, Family] = {
     "steep-solid": Family(
         description="a solitary wave running up a solid 1:2.08 beach (flat bed 2.07 m, h0 = 0.21 m)",
         geometry=_flume_fields(2.07, 2.08, 3.0),
-        wave=_wave_fields(0.163, (0.5, 1.0, 2.0)),
+        wave=_wave_fields(0.163, (1.0, 1.5, 2.0)),
         defaults={
             "numerics.dp": 0.01,
             "numerics.dt_max": 1.0e-3,
@@ -980,7 +980,7 @@ FAMILIES: dict[str, Family] = {
     "mild-solid": Family(
         description="a solitary wave breaking on and running up a solid 1:20 beach (flat bed 2.0 m, h0 = 0.21 m)",
         geometry=_flume_fields(2.0, 20.0, 10.0),
-        wave=_wave_fields(0.28, (0.5, 1.0, 2.0)),
+        wave=_wave_fields(0.28, (1.0, 1.5, 2.0)),
         defaults={
             "numerics.dp": 0.01,
             "numerics.dt_max": 1.0e-3,
