@@ -28,7 +28,7 @@ from pathlib import Path
 import isph_jax
 from isph_jax import SimulationError
 
-SCENES = {"steep": ("steep-solid", 4.5), "mild": ("mild-solid", 8.0)}
+SCENES = {"steep": ("steep-solid", 4.5), "mild": ("mild-solid", 10.0)}
 """Case prefix -> (scene, simulated time [s] covering generation, travel and the runup maximum)."""
 
 DEFAULT_CASES = "steep:0.1,steep:0.163,steep:0.25,mild:0.188,mild:0.28"

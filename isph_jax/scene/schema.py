@@ -984,7 +984,7 @@ FAMILIES: dict[str, Family] = {
         defaults={
             "numerics.dp": 0.01,
             "numerics.dt_max": 1.0e-3,
-            "run.t_end": 8.0,
+            "run.t_end": 10.0,
             "run.output_interval": 0.02,
         },
         check=_flume_checks,
