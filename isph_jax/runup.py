@@ -45,6 +45,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .kernels import wendland_c2
+from .state import Kind
 
 RUNUP_BAND_DP = 2.0
 """Width of the band over the beach face in which runup particles are sought, in dp (section 8)."""
@@ -180,7 +181,8 @@ def gauge_elevations(
     """Surface elevation ``eta`` [m] above still water at each gauge (module docstring).
 
     position ``[n, 2]``: all particles (fluid and boundary); bed: callable
-    giving the bed elevation at x; z_top: the highest elevation scanned. A
+    giving the bed elevation at x; z_top: the highest elevation scanned (the
+    scan also stops 2h above the highest particle of the gauge's column). A
     gauge whose bed is dry reads ``nan``.
     """
     position = np.asarray(position, float)
@@ -190,7 +192,9 @@ def gauge_elevations(
     for g, xg in enumerate(x_gauges):
         near = position[np.abs(position[:, 0] - xg) < 2.0 * h]
         z0 = float(bed(xg))
-        zs = np.arange(z0, z_top + dz, dz)
+        if not len(near):
+            continue
+        zs = np.arange(z0, min(z_top, near[:, 1].max() + 2.0 * h) + dz, dz)
         d2 = (xg - near[None, :, 0]) ** 2 + (zs[:, None] - near[None, :, 1]) ** 2
         fill = dp**2 * np.asarray(wendland_c2(jnp.asarray(d2), h)).sum(axis=1) / lattice_sum
         below = np.flatnonzero(fill < 0.5)
@@ -221,9 +225,9 @@ class WaveProbes:
         self.elevations: list[np.ndarray] = []
 
     def record(self, time: float, position, kind) -> None:
-        """Measure one frame (``kind`` as in :class:`~isph_jax.state.Kind`; fluid is 0)."""
+        """Measure one frame (``kind`` as in :class:`~isph_jax.state.Kind`)."""
         position = np.asarray(position)
-        fluid = np.asarray(kind) == 0
+        fluid = np.asarray(kind) == Kind.FLUID
         self.times.append(float(time))
         if self.beach is not None:
             r, i = runup_of_frame(position, fluid, self.beach, self.dp, self.h)

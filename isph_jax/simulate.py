@@ -94,6 +94,7 @@ def params_from_scene(scene: Scene) -> Params:
     def a(x):
         return jnp.asarray(x, dtype)
 
+    wave_height, still_depth = wave_of(scene)
     return Params(
         gravity=a(ph.gravity),
         density=a(ph.density),
@@ -114,8 +115,8 @@ def params_from_scene(scene: Scene) -> Params:
         dt_min=a(nu.dt_min),
         ppe_tol=a(nu.ppe_tol),
         ppe_max_residual=a(nu.ppe_max_residual),
-        wave_height=a(wave_of(scene)[0]),
-        still_depth=a(wave_of(scene)[1]),
+        wave_height=a(wave_height),
+        still_depth=a(still_depth),
     )
 
 
@@ -362,7 +363,7 @@ def run(
                 emit(state, n_frames)
                 cause = describe_flags(flags)
                 if flags & int(Flag.LEFT_DOMAIN):
-                    where = escaped_particles(state, particles, config, scene)
+                    where = escaped_particles(state, config, scene)
                     cause += f" ({where})" if where else ""
                 summary.update(
                     _totals(steps, start, compile_time, max_res, sum_res, min_dt, max_dt, config, reallocations)
@@ -398,7 +399,7 @@ def run(
     return RunResult(scene, state, frames, summary, None if writer is None else writer.directory)
 
 
-def escaped_particles(state: State, particles: Particles, config: StepConfig, scene: Scene, show: int = 3) -> str:
+def escaped_particles(state: State, config: StepConfig, scene: Scene, show: int = 3) -> str:
     """Which particles of ``state`` lie outside the neighbour grid, where and how fast, with a hint."""
     spec = config.neighbours
     r, u = np.asarray(state.position), np.asarray(state.velocity)
@@ -414,8 +415,8 @@ def escaped_particles(state: State, particles: Particles, config: StepConfig, sc
         "top": r[out, 1] >= hi[1],
     }
     parts = []
-    for i in out[:show]:
-        side = next(k for k, v in sides.items() if v[list(out).index(i)])
+    for k, i in enumerate(out[:show]):
+        side = next(name for name, crossed in sides.items() if crossed[k])
         parts.append(
             f"particle {i} at x = {r[i, 0]:.4g} m, z = {r[i, 1]:.4g} m moving at ({u[i, 0]:.3g}, {u[i, 1]:.3g}) m/s through the {side} of the domain"
         )

@@ -62,13 +62,13 @@ def test_left_domain_message_says_where_and_why():
 
     scene = isph.load_scene("steep-solid", dp=0.04)
     sim = isph.prepare(scene)
-    assert escaped_particles(sim.state, sim.particles, sim.config, scene) == ""
+    assert escaped_particles(sim.state, sim.config, scene) == ""
     r = np.asarray(sim.state.position).copy()
     r[0] = [3.5, 0.3]  # beyond the end of the flume
     u = np.zeros_like(r)
     u[0] = [1.2, 0.1]
     state = sim.state._replace(position=jnp.asarray(r), velocity=jnp.asarray(u))
-    text = escaped_particles(state, sim.particles, sim.config, scene)
+    text = escaped_particles(state, sim.config, scene)
     assert text.startswith("1 outside the domain x in [")
     assert "particle 0 at x = 3.5 m, z = 0.3 m moving at (1.2, 0.1) m/s through the right of the domain" in text
     assert text.endswith("lengthen geometry.flume_length")

@@ -927,6 +927,22 @@ def _flume_checks(scene: Scene) -> Iterator[str]:
         )
 
 
+def _flume_family(description: str, geometry, wave, t_end: float, output_interval: float) -> Family:
+    """A flume family: dp = 0.01 m, dt_max = 1e-3 s (the CFL limit governs the waves), the flume cross-checks."""
+    return Family(
+        description=description,
+        geometry=geometry,
+        wave=wave,
+        defaults={
+            "numerics.dp": 0.01,
+            "numerics.dt_max": 1.0e-3,
+            "run.t_end": t_end,
+            "run.output_interval": output_interval,
+        },
+        check=_flume_checks,
+    )
+
+
 FAMILIES: dict[str, Family] = {
     "still-water": Family(
         description="a rectangular tank of water at rest (hydrostatic test)",
@@ -965,41 +981,26 @@ FAMILIES: dict[str, Family] = {
         },
         check=_poiseuille_checks,
     ),
-    "steep-solid": Family(
-        description="a solitary wave running up a solid 1:2.08 beach (flat bed 2.07 m, h0 = 0.21 m)",
-        geometry=_flume_fields(2.07, 2.08, 3.0),
-        wave=_wave_fields(0.163, (1.0, 1.5, 2.0)),
-        defaults={
-            "numerics.dp": 0.01,
-            "numerics.dt_max": 1.0e-3,
-            "run.t_end": 4.5,
-            "run.output_interval": 0.02,
-        },
-        check=_flume_checks,
+    "steep-solid": _flume_family(
+        "a solitary wave running up a solid 1:2.08 beach (flat bed 2.07 m, h0 = 0.21 m)",
+        _flume_fields(2.07, 2.08, 3.0),
+        _wave_fields(0.163, (1.0, 1.5, 2.0)),
+        t_end=4.5,
+        output_interval=0.02,
     ),
-    "mild-solid": Family(
-        description="a solitary wave breaking on and running up a solid 1:20 beach (flat bed 2.0 m, h0 = 0.21 m)",
-        geometry=_flume_fields(2.0, 20.0, 10.0),
-        wave=_wave_fields(0.28, (1.0, 1.5, 2.0)),
-        defaults={
-            "numerics.dp": 0.01,
-            "numerics.dt_max": 1.0e-3,
-            "run.t_end": 10.0,
-            "run.output_interval": 0.02,
-        },
-        check=_flume_checks,
+    "mild-solid": _flume_family(
+        "a solitary wave breaking on and running up a solid 1:20 beach (flat bed 2.0 m, h0 = 0.21 m)",
+        _flume_fields(2.0, 20.0, 10.0),
+        _wave_fields(0.28, (1.0, 1.5, 2.0)),
+        t_end=10.0,
+        output_interval=0.02,
     ),
-    "solitary-flat": Family(
-        description="a solitary wave travelling along a flat flume (propagation check)",
-        geometry=_flume_fields(None, None, 6.0),
-        wave=_wave_fields(0.2, (1.5, 3.0, 4.5)),
-        defaults={
-            "numerics.dp": 0.01,
-            "numerics.dt_max": 1.0e-3,
-            "run.t_end": 4.5,
-            "run.output_interval": 0.01,
-        },
-        check=_flume_checks,
+    "solitary-flat": _flume_family(
+        "a solitary wave travelling along a flat flume (propagation check)",
+        _flume_fields(None, None, 6.0),
+        _wave_fields(0.2, (1.5, 3.0, 4.5)),
+        t_end=4.5,
+        output_interval=0.01,
     ),
 }
 """Scene families by name; add entries to register new families."""
