@@ -16,6 +16,8 @@ is given the arrays the previous one produced, so the sum of the stages also
 pays for materialising arrays that XLA may fuse inside the full step):
 
 - ``neighbours``: ``neighbours.update`` (cell list, dense lists);
+- ``medium``: the per-particle porosity and lattice factors (constants here:
+  still water has no porous medium);
 - ``predictor``: pair geometry at ``r``, laminar viscosity, SPS turbulence,
   gravity, ``u*`` and ``r*``;
 - ``ppe setup``: pair geometry at ``r*``, summation density, free-surface
@@ -50,16 +52,18 @@ import jax.numpy as jnp
 from _common import RESULTS_DIR, block, environment, parse_dtypes, parse_sizes, table, time_calls, write_json
 
 from isph_jax import load_scene, neighbours, prepare
+from isph_jax.physics.porosity import local_medium
 from isph_jax.state import describe_flags
 from isph_jax.step import StepConfig, corrector, make_step, predictor, pressure_solve, pressure_system
 
-STAGES = ("neighbours", "predictor", "ppe_setup", "ppe_solve", "corrector")
+STAGES = ("neighbours", "medium", "predictor", "ppe_setup", "ppe_solve", "corrector")
 
 
 def make_stages(config: StepConfig) -> dict:
     """The stages that ``step.make_step(config)`` composes, each jitted on its own."""
     return {
         "neighbours": jax.jit(lambda r: neighbours.update(r, config.neighbours)),
+        "medium": jax.jit(lambda r, particles, params: local_medium(None, r, params, None, particles.fluid)),
         "predictor": jax.jit(functools.partial(predictor, config)),
         "ppe_setup": jax.jit(functools.partial(pressure_system, config)),
         "ppe_solve": jax.jit(functools.partial(pressure_solve, config)),
@@ -101,17 +105,19 @@ def bench(n_target: int, dtype: str, args: argparse.Namespace) -> dict:
     r, u, dt = state.position, state.velocity, state.dt
     idx, _, _ = st["neighbours"](r)
     t = state.time
-    u_star, r_star, acc, body_accel = st["predictor"](r, u, idx, particles, params, t, dt)
-    system = st["ppe_setup"](r_star, u_star, idx, particles, params, dt, body_accel)
+    local = st["medium"](r, particles, params)
+    u_star, r_star, acc, body_accel = st["predictor"](r, u, idx, local, particles, params, t, dt)
+    system = st["ppe_setup"](r_star, u_star, idx, local, particles, params, dt, body_accel)
     p, residual = st["ppe_solve"](system, state.pressure, r_star, particles, params, body_accel)
     block(p)
 
     calls = {
         "neighbours": lambda: block(st["neighbours"](r)),
-        "predictor": lambda: block(st["predictor"](r, u, idx, particles, params, t, dt)),
-        "ppe_setup": lambda: block(st["ppe_setup"](r_star, u_star, idx, particles, params, dt, body_accel)),
+        "medium": lambda: block(st["medium"](r, particles, params)),
+        "predictor": lambda: block(st["predictor"](r, u, idx, local, particles, params, t, dt)),
+        "ppe_setup": lambda: block(st["ppe_setup"](r_star, u_star, idx, local, particles, params, dt, body_accel)),
         "ppe_solve": lambda: block(st["ppe_solve"](system, state.pressure, r_star, particles, params, body_accel)),
-        "corrector": lambda: block(st["corrector"](system, p, r, u, u_star, r_star, acc, particles, params, dt)),
+        "corrector": lambda: block(st["corrector"](system, p, r, u, u_star, r_star, acc, local, particles, params, dt)),
         "step": lambda: block(step(state, particles, params, dt)),
     }
     times = {name: time_calls(fn, repeats=args.repeats) for name, fn in calls.items()}

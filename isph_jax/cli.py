@@ -95,6 +95,18 @@ def wave_report(s: dict) -> str:
                 "  warning: the water reached the end of the beach face; the runup may be higher than measured "
                 "(lengthen geometry.flume_length)"
             )
+        if "permeability" in s:
+            lines.append(
+                f"permeable: Kp = {s['permeability']:.3g} m^2, Nw = {s['porosity']:g}"
+                + (f", layer offset Lb = {s['layer_offset']:g} m" if "layer_offset" in s else "")
+                + (
+                    f"; R/Rs = {s['runup_ratio']:.3f} against Rs/h0 = {s['solid_runup_over_h0']:.3f} "
+                    f"({LAW_NAMES.get(s['runup_ratio_reference'], s['runup_ratio_reference'])})"
+                    if "runup_ratio" in s
+                    else ""
+                )
+            )
+            lines.append("  the laws below are for the same slope when solid:")
         lines.append(f"  {'law':34s} {'R/h0':>7s} {'R [m]':>8s} {'simulated/law':>14s}")
         for key, value in s["laws_runup_over_h0"].items():
             lines.append(

@@ -45,6 +45,12 @@ def velocity_divergence(pairs: Pairs, velocity, density, mass) -> jnp.ndarray:
     return -mass / density * jnp.sum(jnp.sum(u_ij * pairs.grad_w, axis=-1), axis=1)
 
 
+def volume_divergence(pairs: Pairs, velocity, volume) -> jnp.ndarray:
+    """``(div u)_i = -sum_j V_j u_ij . grad_i W_ij`` ``[n]`` [1/s] (porous scenes; volume ``[n]`` = m / rho)."""
+    u_ij = velocity[:, None, :] - gather(velocity, pairs.idx)
+    return -jnp.sum(gather(volume, pairs.idx) * jnp.sum(u_ij * pairs.grad_w, axis=-1), axis=1)
+
+
 def summation_density(pairs: Pairs, mass, lattice_sum) -> jnp.ndarray:
     """``rho*_i = sum_j m_j W_ij / lattice_sum`` ``[n]`` [kg/m^3].
 
@@ -74,11 +80,22 @@ def ppe_source(divergence, rho_star, rho0, dt, gamma, truncated) -> jnp.ndarray:
     return gamma * divergence / dt + (1.0 - gamma) * deficit / (rho0 * dt**2)
 
 
-def laplacian_coefficients(pairs: Pairs, density, mass, h) -> jnp.ndarray:
-    """``b_ij >= 0`` ``[n, c]`` of the SPH pressure Laplacian (module docstring)."""
+def laplacian_coefficients(pairs: Pairs, density, mass, h, water_density=None) -> jnp.ndarray:
+    """``b_ij >= 0`` ``[n, c]`` of the SPH pressure Laplacian (module docstring).
+
+    With ``water_density`` (a porous medium) the operator is that of
+    ``lap(P) / rho_w``: ``b_ij = -m_j 4 / (rho_w (rho_i + rho_j)) (r_ij . grad_i
+    W_ij) / (r_ij^2 + eta^2)``, the apparent densities only weighting the
+    volumes. It matches the corrector's ``-grad P / rho_w`` (the pore water is
+    what the pressure accelerates), is still symmetric, and equals the form
+    above wherever ``rho = rho_w``.
+    """
     rho_j = gather(density, pairs.idx)
     eta2 = (0.1 * h) ** 2
-    return -mass * 8.0 / (density[:, None] + rho_j) ** 2 * pairs.f * pairs.r2 / (pairs.r2 + eta2)
+    geometric = pairs.f * pairs.r2 / (pairs.r2 + eta2)
+    if water_density is None:
+        return -mass * 8.0 / (density[:, None] + rho_j) ** 2 * geometric
+    return -mass * 4.0 / (water_density * (density[:, None] + rho_j)) * geometric
 
 
 class PressureSolve(NamedTuple):
@@ -188,8 +205,37 @@ def pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy=None, dum
     return -mass * jnp.sum(s[..., None] * pairs.grad_w, axis=1)
 
 
-def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy, dummy_offset):
+def pore_pressure_acceleration(pairs: Pairs, pressure, density, mass, water_density, dummy, dummy_offset):
+    """``-(grad P)_i / rho_w = -(1/rho_w) sum_j V_j (P_i + P_j) grad_i W_ij`` ``[n, 2]``, ``V_j = m_j / rho_j``.
+
+    The pressure gradient of a porous scene (see step.corrector): the pore
+    water is accelerated by ``-grad P / rho_w``, and the volumes are the
+    apparent ones, ``dp^2 / Nw_j``. Where every density is rho_w it is the
+    symmetric form of :func:`pressure_acceleration` term by term. Written as
+    ``P_i sum_j V_j grad W_ij + sum_j V_j P_j grad W_ij``, the first sum is the
+    gradient of the Shepard sum ``sum_j V_j W_ij``, which is ~0 wherever the
+    particles' spacing matches their apparent porosity, in the medium, in clear
+    water and across the medium's surface alike. The form ``sum_j m_j (P_i /
+    rho_i^2 + P_j / rho_j^2) grad W_ij`` instead balances ``(P / rho^2) grad
+    rho`` of the particle distribution against the same term of the prescribed
+    density: two large terms across the surface of the medium that cancel
+    only as long as the distribution matches the porosity exactly (measured:
+    the porous still-water tank blew up to 20 m/s within 10 steps).
+    Dummies enter with ``P_j = P_i + dummy_offset_ij`` as in :func:`pressure_acceleration`.
+    """
+    idx = pairs.idx
+    p_j = jnp.where(gather(dummy, idx), pressure[:, None] + dummy_offset, gather(pressure, idx))
+    valid = idx < pressure.shape[0]
+    volume = jnp.where(valid, mass / jnp.where(valid, gather(density, idx), 1.0), 0.0)
+    s = volume * (pressure[:, None] + p_j) / water_density
+    return -jnp.sum(s[..., None] * pairs.grad_w, axis=1)
+
+
+def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy, dummy_offset, inertia=None):
     """``-(B_i^-1 sum_j V_j (P_j - P_i) grad_i W_ij) / rho_i`` ``[n, 2]``, exact for linear P on any support.
+
+    ``V_j = m_j / rho_j``; ``inertia`` replaces ``rho_i`` in the division (the
+    water density ``rho_w`` in a porous medium, see :func:`laplacian_coefficients`).
 
     ``B_i = sum_j V_j grad_i W_ij (x) (r_j - r_i)`` (kernel-gradient
     renormalisation; Bonet & Lok 1999). Used for free-surface particles
@@ -217,4 +263,5 @@ def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, du
         jnp.stack([b[:, 1, 1] * g[:, 0] - b[:, 0, 1] * g[:, 1], -b[:, 1, 0] * g[:, 0] + b[:, 0, 0] * g[:, 1]], axis=-1)
         / safe[:, None]
     )
-    return -grad / density[:, None], ok
+    rho = density if inertia is None else inertia
+    return -grad / (rho[:, None] if jnp.ndim(rho) else rho), ok

@@ -176,27 +176,50 @@ def runup_of_frame(position, fluid, beach: Beach, dp: float, h: float) -> tuple[
 
 
 def gauge_elevations(
-    position, x_gauges, bed, dp: float, h: float, lattice_sum: float, still_depth: float, z_top: float
+    position,
+    x_gauges,
+    bed,
+    dp: float,
+    h: float,
+    lattice_sum: float,
+    still_depth: float,
+    z_top: float,
+    fluid=None,
+    medium=None,
 ) -> np.ndarray:
     """Surface elevation ``eta`` [m] above still water at each gauge (module docstring).
 
     position ``[n, 2]``: all particles (fluid and boundary); bed: callable
     giving the bed elevation at x; z_top: the highest elevation scanned (the
     scan also stops 2h above the highest particle of the gauge's column). A
-    gauge whose bed is dry reads ``nan``.
+    gauge whose bed is dry reads ``nan``. With a porous medium (``medium``: a
+    :class:`~isph_jax.physics.porosity.HostMedium`, and ``fluid`` ``[n]``
+    bool) each fluid particle counts with its apparent volume ``dp^2 / Nw_j``
+    and the sum is normalised by the lattice sum at the local porosity, so the
+    fill reads 1 in saturated medium as in clear water.
     """
     position = np.asarray(position, float)
     x_gauges = np.atleast_1d(np.asarray(x_gauges, float))
+    volume = np.full(len(position), dp**2)
+    if medium is not None:
+        fluid = np.asarray(fluid, bool)
+        volume[fluid] = dp**2 / medium.porosity(position[fluid])
     dz = dp / 20.0
     out = np.full(len(x_gauges), np.nan)
     for g, xg in enumerate(x_gauges):
-        near = position[np.abs(position[:, 0] - xg) < 2.0 * h]
+        column = np.abs(position[:, 0] - xg) < 2.0 * h
+        near, v = position[column], volume[column]
         z0 = float(bed(xg))
         if not len(near):
             continue
         zs = np.arange(z0, min(z_top, near[:, 1].max() + 2.0 * h) + dz, dz)
         d2 = (xg - near[None, :, 0]) ** 2 + (zs[:, None] - near[None, :, 1]) ** 2
-        fill = dp**2 * np.asarray(wendland_c2(jnp.asarray(d2), h)).sum(axis=1) / lattice_sum
+        total = np.asarray(wendland_c2(jnp.asarray(d2), h)) @ v
+        if medium is None:
+            fill = total / lattice_sum
+        else:
+            samples = np.stack([np.full_like(zs, xg), zs], axis=1)
+            fill = total / medium.lattice_sum(medium.porosity(samples))
         below = np.flatnonzero(fill < 0.5)
         if len(below) == 0 or below[0] == 0:
             continue
@@ -211,12 +234,13 @@ class WaveProbes:
     """Runup and gauge series of one flume run, recorded frame by frame on the host.
 
     ``beach``: where runup is measured (None: no runup); ``gauges``: x of the
-    wave gauges; ``bed``: bed elevation function; the other arguments as in
-    :func:`gauge_elevations`.
+    wave gauges; ``bed``: bed elevation function; the other arguments (and the
+    porous ``medium``, or None) as in :func:`gauge_elevations`.
     """
 
-    def __init__(self, beach: Beach | None, gauges, bed, dp, h, lattice_sum, still_depth, z_top):
+    def __init__(self, beach: Beach | None, gauges, bed, dp, h, lattice_sum, still_depth, z_top, medium=None):
         self.beach, self.gauges, self.bed = beach, tuple(float(x) for x in gauges), bed
+        self.medium = medium
         self.dp, self.h, self.lattice_sum = dp, h, lattice_sum
         self.still_depth, self.z_top = still_depth, z_top
         self.times: list[float] = []
@@ -236,7 +260,16 @@ class WaveProbes:
         if self.gauges:
             self.elevations.append(
                 gauge_elevations(
-                    position, self.gauges, self.bed, self.dp, self.h, self.lattice_sum, self.still_depth, self.z_top
+                    position,
+                    self.gauges,
+                    self.bed,
+                    self.dp,
+                    self.h,
+                    self.lattice_sum,
+                    self.still_depth,
+                    self.z_top,
+                    fluid,
+                    self.medium,
                 )
             )
 

@@ -28,8 +28,11 @@ import numpy as np
 
 from . import neighbours
 from .kernels import SUPPORT, lattice_gradient_factor, lattice_kernel_sum, lattice_laplacian_factor
-from .scene import Scene, scene_to_toml
-from .scene.build import Layout, build_layout
+from .physics import porosity
+from .physics.porosity import Medium
+from .scene import Scene, scene_to_toml, smoothing_length
+from .scene.build import Layout, build_layout, lattice_fill
+from .scene.schema import permeability_of
 from .state import Flag, Params, Particles, State, describe_flags
 from .step import StepConfig, make_step
 
@@ -89,12 +92,13 @@ def params_from_scene(scene: Scene) -> Params:
     dtype = jnp.dtype(scene.dtype)
     ph, nu = scene.physics, scene.numerics
     dp = nu.dp
-    h = nu.h_over_dp * dp
+    h = smoothing_length(scene)
 
     def a(x):
         return jnp.asarray(x, dtype)
 
     wave_height, still_depth = wave_of(scene)
+    porous = bool(scene.porous)
     return Params(
         gravity=a(ph.gravity),
         density=a(ph.density),
@@ -103,9 +107,11 @@ def params_from_scene(scene: Scene) -> Params:
         dp=a(dp),
         h=a(h),
         mass=a(ph.density * dp**2),
-        lattice_sum=a(lattice_kernel_sum(1.0 / nu.h_over_dp, nu.lattice)),
-        gradient_factor=a(lattice_gradient_factor(1.0 / nu.h_over_dp, nu.lattice) if nu.lattice_correction else 1.0),
-        laplacian_factor=a(lattice_laplacian_factor(1.0 / nu.h_over_dp, nu.lattice) if nu.lattice_correction else 1.0),
+        # Clear-water lattice (spacing dp); inside a porous medium the step takes
+        # them per particle from the medium's tables.
+        lattice_sum=a(lattice_kernel_sum(dp / h, nu.lattice)),
+        gradient_factor=a(lattice_gradient_factor(dp / h, nu.lattice) if nu.lattice_correction else 1.0),
+        laplacian_factor=a(lattice_laplacian_factor(dp / h, nu.lattice) if nu.lattice_correction else 1.0),
         gamma=a(nu.gamma),
         theta=a(nu.theta),
         cfl=a(nu.cfl),
@@ -117,21 +123,63 @@ def params_from_scene(scene: Scene) -> Params:
         ppe_max_residual=a(nu.ppe_max_residual),
         wave_height=a(wave_height),
         still_depth=a(still_depth),
+        porosity=a(scene.porous.porosity if porous else 1.0),
+        permeability=a(permeability_of(scene) if porous else 1.0),
     )
+
+
+def medium_of(scene: Scene, layout: Layout, dtype=jnp.float64) -> Medium | None:
+    """The fill grid and lattice tables of the scene's porous medium (host, once), or None."""
+    region = layout.porous
+    if region is None:
+        return None
+    n = scene.numerics
+    h = smoothing_length(scene)
+    # rho_p: the porous particles' kernel sum at a site deep inside their lattice.
+    patch = lattice_fill(-3 * h, 3 * h, -3 * h, 3 * h, region.spacing, n.lattice, region.lattice)
+    centre = patch[np.argmin(np.sum(patch**2, axis=1))]
+    interior = porosity.kernel_sums(centre[None], patch, h)[0]
+    origin, spacing, fill = porosity.fill_grid(region.particles, h, n.dp, interior)
+    kappa_lo, kappa_hi = h * math.sqrt(region.porosity) / n.dp, h / n.dp
+    tables = porosity.factor_tables(0.99 * kappa_lo, 1.01 * kappa_hi, n.lattice, n.lattice_correction)
+
+    def a(x):
+        return jnp.asarray(x, dtype)
+
+    return Medium(a(origin), a(spacing), a(fill), *(a(t) for t in tables))
+
+
+def relaxed(scene: Scene, layout: Layout, medium: Medium, spec) -> Layout:
+    """``layout`` after :func:`~isph_jax.physics.porosity.relax_interfaces` (float64), pressures kept hydrostatic."""
+    params = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), params_from_scene(scene))
+    movable, interior = layout.relax
+    fluid = layout.kind == 0
+    moved = np.asarray(porosity.relax_interfaces(layout.position, movable, interior, medium, params, spec, fluid))
+    shift = moved - layout.position
+    rho, g = scene.physics.density, np.asarray(scene.physics.gravity)
+    pressure = np.maximum(layout.pressure + rho * shift @ g, 0.0)
+    surface = np.where(fluid[:, None], moved, layout.surface)
+    return dataclasses.replace(layout, position=moved, pressure=pressure, surface=surface)
 
 
 def prepare(scene: Scene) -> Simulation:
     """Build the particles of ``scene`` and everything a run needs (host side, before compute)."""
     layout = build_layout(scene)
     dtype = jnp.dtype(scene.dtype)
-    h = scene.numerics.h_over_dp * scene.numerics.dp
+    h = smoothing_length(scene)
     cap = scene.numerics.neighbour_capacity or None
     spec = neighbours.allocate(layout.position, SUPPORT * h, layout.bounds, layout.periodic_length, capacity=cap)
+    medium = medium_of(scene, layout)
+    if medium is not None and layout.relax is not None:
+        layout = relaxed(scene, layout, medium, spec)
+    if medium is not None:
+        medium = jax.tree_util.tree_map(lambda a: a.astype(dtype), medium)
     config = StepConfig(
         neighbours=spec,
         turbulence=bool(scene.physics.turbulence),
         ppe_maxiter=scene.numerics.ppe_maxiter,
         paddle=None if layout.paddle is None else scene.wave.paddle_motion,
+        porous=None if layout.porous is None else scene.porous.drag_weight,
     )
     offset = layout.surface - layout.position
     depth = np.linalg.norm(offset, axis=1)
@@ -143,6 +191,7 @@ def prepare(scene: Scene) -> Simulation:
         wall_depth=jnp.asarray(depth, dtype),
         paddle=jnp.asarray(np.zeros(len(layout.kind), bool) if layout.paddle is None else layout.paddle),
         rest_position=jnp.asarray(layout.position, dtype),
+        medium=medium,
     )
     state = State(
         position=jnp.asarray(layout.position, dtype),
@@ -299,7 +348,7 @@ def run(
     writer = io.RunWriter(out, scene_to_toml(scene)) if out is not None else None
     frames: list[Frame] = []
     state, particles, params, config = sim.state, sim.particles, sim.params, sim.config
-    probes = wave_probes(scene, sim.layout)
+    probes = wave_probes(scene, sim.layout, sim.particles.medium)
 
     def emit(st, index):
         fr = frame_of(st, particles)
@@ -322,12 +371,13 @@ def run(
         "n_boundary": sim.layout.n_boundary,
         "geometry_built": sim.layout.built or {},
         "dp": scene.numerics.dp,
-        "h": scene.numerics.h_over_dp * scene.numerics.dp,
+        "h": smoothing_length(scene),
         "dtype": scene.dtype,
         "t_end": t_end,
         "device": str(jax.devices()[0]),
     }
     summary |= wave_summary(scene, sim.layout)
+    summary |= porous_summary(scene, sim.layout)
     bar = Progress(t_end, progress)
     compile_time = 0.0
     steps = 0
@@ -394,6 +444,10 @@ def run(
     summary["frames"] = n_frames + 1
     if probes is not None:
         summary.update(probes.summary())
+        reference = solid_runup_reference(scene, summary)
+        if reference is not None and summary.get("runup_over_h0") is not None:
+            summary["solid_runup_over_h0"], summary["runup_ratio_reference"] = reference
+            summary["runup_ratio"] = summary["runup_over_h0"] / reference[0]
     if writer is not None:
         writer.write_summary(summary)
     return RunResult(scene, state, frames, summary, None if writer is None else writer.directory)
@@ -448,8 +502,44 @@ def wave_summary(scene: Scene, layout: Layout) -> dict:
     return out
 
 
-def wave_probes(scene: Scene, layout: Layout):
-    """The runup and gauge recorder of a flume scene, or None."""
+def porous_summary(scene: Scene, layout: Layout) -> dict:
+    """The porous medium of a scene (empty without one): permeability, porosity, layer offset."""
+    if layout.porous is None:
+        return {}
+    out: dict[str, Any] = {
+        "permeability": permeability_of(scene),
+        "porosity": scene.porous.porosity,
+        "n_porous": len(layout.porous.particles),
+        "drag_weight": scene.porous.drag_weight,
+    }
+    if scene.porous.grain_diameter > 0:
+        out["grain_diameter"] = scene.porous.grain_diameter
+    if "layer_offset" in scene.geometry:
+        out["layer_offset"] = scene.geometry.layer_offset
+    return out
+
+
+def solid_runup_reference(scene: Scene, summary: dict) -> tuple[float, str] | None:
+    """``(Rs/h0, source)`` for ``runup_ratio = R/Rs`` of a permeable beach, or None.
+
+    The scene's ``porous.solid_runup_over_h0`` when given (a solid run of the
+    same wave), else the solid-slope law of the wave's regime: Li & Raichlen
+    non-breaking; breaking, Synolakis on 1:20 and Hughes otherwise.
+    """
+    if "solid_runup_over_h0" not in scene.porous or "laws_runup_over_h0" not in summary:
+        return None
+    given = scene.porous.solid_runup_over_h0
+    if given > 0:
+        return given, "porous.solid_runup_over_h0"
+    laws = summary["laws_runup_over_h0"]
+    for key in ("li_raichlen", "synolakis_breaking", "hughes_breaking"):
+        if key in laws:
+            return laws[key], key
+    return None
+
+
+def wave_probes(scene: Scene, layout: Layout, medium: Medium | None = None):
+    """The runup and gauge recorder of a flume scene, or None (``medium``: the scene's porous medium)."""
     if layout.still_depth is None:
         return None
     from .runup import WaveProbes
@@ -462,11 +552,19 @@ def wave_probes(scene: Scene, layout: Layout):
         scene.wave.gauges,
         bed,
         nu.dp,
-        nu.h_over_dp * nu.dp,
-        lattice_kernel_sum(1.0 / nu.h_over_dp, nu.lattice),
+        smoothing_length(scene),
+        lattice_kernel_sum(nu.dp / smoothing_length(scene), nu.lattice),
         layout.still_depth,
         layout.bounds[1][1],
+        host_medium(scene, medium),
     )
+
+
+def host_medium(scene: Scene, medium: Medium | None):
+    """The scene's porous medium for measurements on the host, or None."""
+    if medium is None:
+        return None
+    return porosity.HostMedium(medium, scene.porous.porosity, smoothing_length(scene), scene.numerics.dp)
 
 
 def write_probe_tables(directory: Path, probes) -> None:

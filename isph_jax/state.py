@@ -10,7 +10,7 @@ recompiling.
 from __future__ import annotations
 
 from enum import IntEnum
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
@@ -34,7 +34,9 @@ class Particles(NamedTuple):
     (pointing into the fluid) and its distance behind that surface (zero for
     fluid particles); paddle ``[n]`` bool: boundary particles of the piston
     wavemaker, which move rigidly in x; rest_position ``[n, 2]`` [m]: their
-    position with the paddle at X = 0 (the initial position of every particle).
+    position with the paddle at X = 0 (the initial position of every particle);
+    medium: the porous medium's fill grid and lattice tables
+    (:class:`~isph_jax.physics.porosity.Medium`), or None for a scene without one.
     """
 
     kind: jnp.ndarray
@@ -43,6 +45,7 @@ class Particles(NamedTuple):
     wall_depth: jnp.ndarray
     paddle: jnp.ndarray
     rest_position: jnp.ndarray
+    medium: Any = None
 
     @property
     def fluid(self) -> jnp.ndarray:
@@ -98,6 +101,8 @@ class Params(NamedTuple):
     ppe_max_residual: jnp.ndarray
     wave_height: jnp.ndarray  # H m (paddle motion; 0 without a wave)
     still_depth: jnp.ndarray  # h0 m (paddle motion; 0 without a wave)
+    porosity: jnp.ndarray  # Nw of the porous medium (1 without one)
+    permeability: jnp.ndarray  # Kp m^2 (1 without a medium; unused there)
 
 
 class Flag(IntEnum):

@@ -17,18 +17,22 @@ import jax.numpy as jnp
 from . import neighbours, wavemaker
 from .neighbours import NeighbourSpec
 from .pairs import Pairs, gather, pair_geometry
-from .physics.free_surface import free_surface_mask, surface_density_ratio
+from .physics.free_surface import free_surface_mask, porous_surface_ratio, surface_density_ratio
+from .physics.porosity import Local, local_medium, straddles_surface
+from .physics.resistance import ergun_coefficients, implicit_drag
 from .physics.turbulence import sps_divergence, sps_stress_over_density, velocity_gradient
 from .physics.viscosity import laminar_viscosity, no_slip_factor
 from .pressure import (
     dummy_pressure,
     laplacian_coefficients,
+    pore_pressure_acceleration,
     ppe_source,
     pressure_acceleration,
     renormalised_pressure_acceleration,
     solve_pressure,
     summation_density,
     velocity_divergence,
+    volume_divergence,
 )
 from .state import Flag, Params, Particles, State
 
@@ -39,13 +43,17 @@ class StepConfig:
 
     neighbours: grid and capacities; turbulence: SPS term on; ppe_maxiter:
     CG iteration cap; paddle: the piston wavemaker's motion (``"exact"`` or
-    ``"linear"``, see :mod:`isph_jax.wavemaker`), or None for no paddle.
+    ``"linear"``, see :mod:`isph_jax.wavemaker`), or None for no paddle;
+    porous: how the Ergun drag is weighted (``"local"`` or ``"indicator"``,
+    see :mod:`isph_jax.physics.resistance`), or None for a scene without a
+    porous medium (no porosity, no drag compiled in).
     """
 
     neighbours: NeighbourSpec
     turbulence: bool
     ppe_maxiter: int
     paddle: str | None = None
+    porous: str | None = None
 
 
 class StepInfo(NamedTuple):
@@ -86,11 +94,6 @@ class PressureSystem(NamedTuple):
     offset: jnp.ndarray
 
 
-def _density(r):
-    # Apparent density: rho_w everywhere until porous media exist.
-    return jnp.ones(r.shape[:1], r.dtype)
-
-
 def paddle_motion(config: StepConfig, t, particles: Particles, params: Params):
     """Positions ``[n, 2]``, velocities ``[n, 2]`` and accelerations ``[n, 2]`` of the paddle particles at ``t``.
 
@@ -107,27 +110,34 @@ def paddle_motion(config: StepConfig, t, particles: Particles, params: Params):
     return particles.rest_position + jnp.where(on, x * ex, 0.0), jnp.where(on, v * ex, 0.0), jnp.where(on, a * ex, 0.0)
 
 
-def predictor(config: StepConfig, r, u, idx, particles: Particles, params: Params, t, dt):
-    """Step 2: ``u* = u + dt (g + nu lap u + div(tau)/rho)``, ``r* = r + dt u*`` for fluid.
+def predictor(config: StepConfig, r, u, idx, local: Local, particles: Particles, params: Params, t, dt):
+    """Step 2: ``u* = u + dt (g + nu lap u + div(tau)/rho)``, then the implicit drag; ``r* = r + dt u*`` for fluid.
 
     Fixed walls stay; paddle particles move to their position and velocity at
     ``t + dt``, so that the wall velocity enters the divergence of the PPE at
     r* and the corrector (section 7). Returns ``(u_star, r_star, acc,
-    body_accel)`` with ``acc`` the predictor acceleration (for the time step)
-    and ``body_accel`` ``[n, 2]`` the acceleration of the boundary particles at t + dt.
+    body_accel)`` with ``acc`` the predictor acceleration without the drag
+    (for the time step) and ``body_accel`` ``[n, 2]`` the acceleration of the
+    boundary particles at t + dt.
     """
     fluid, mass, h = particles.fluid, params.mass, params.h
     pairs = pair_geometry(r, idx, h, config.neighbours.periodic_length)
-    rho = params.density * _density(r)
-    c_grad, c_lap = params.gradient_factor, params.laplacian_factor
+    rho = local.density
     beta = no_slip_factor(pairs, ~fluid, particles.wall_normal, particles.wall_depth)
-    acc = params.gravity + laminar_viscosity(pairs, u, rho, mass, params.viscosity, h, beta) / c_lap
+    visc = laminar_viscosity(pairs, u, rho, mass, params.viscosity, h, beta)
+    acc = params.gravity + visc / local.laplacian_factor[:, None]
     if config.turbulence:
-        grad_u = velocity_gradient(pairs, u, mass / rho) / c_grad
+        grad_u = velocity_gradient(pairs, u, mass / rho) / local.gradient_factor[:, None, None]
         tau = sps_stress_over_density(grad_u, params.smagorinsky, params.dp)
-        acc = acc + sps_divergence(pairs, tau, rho, mass) / c_grad
+        acc = acc + sps_divergence(pairs, tau, rho, mass) / local.gradient_factor[:, None]
     acc = jnp.where(fluid[:, None], acc, 0.0)
-    u_star = jnp.where(fluid[:, None], u + dt * acc, u)
+    u_star = u + dt * acc
+    if config.porous is not None:
+        alpha, beta_q = ergun_coefficients(
+            local.porosity, params.porosity, params.permeability, params.viscosity, config.porous
+        )
+        u_star = implicit_drag(u_star, dt, alpha, beta_q)
+    u_star = jnp.where(fluid[:, None], u_star, u)
     r_star = jnp.where(fluid[:, None], r + dt * u_star, r)
     body_accel = jnp.zeros_like(r)
     if config.paddle is not None:
@@ -138,28 +148,45 @@ def predictor(config: StepConfig, r, u, idx, particles: Particles, params: Param
     return u_star, r_star, acc, body_accel
 
 
-def pressure_system(config: StepConfig, r_star, u_star, idx, particles: Particles, params: Params, dt, body_accel):
+def pressure_system(
+    config: StepConfig, r_star, u_star, idx, local: Local, particles: Particles, params: Params, dt, body_accel
+):
     """Steps 3-5 up to the solve: summation density, free surface and the PPE at r*.
 
     ``body_accel`` ``[n, 2]``: acceleration of each boundary particle (the
     paddle's); a dummy neighbour on an accelerating body takes the pressure
     extension of that body's frame, ``rho_w (g - a_j) . (r_j - r_i)``.
+    With a porous medium the density target is the apparent density
+    ``rho0_i = Nw_i rho_w`` and the Laplacian is that of ``P / rho_w`` (see
+    :func:`~isph_jax.pressure.laplacian_coefficients`).
     """
     fluid, dummy, mass, h = particles.fluid, particles.dummy, params.mass, params.h
-    rho = params.density * _density(r_star)
+    rho = local.density
     pairs = pair_geometry(r_star, idx, h, config.neighbours.periodic_length)
-    rho_star = summation_density(pairs, mass, params.lattice_sum)
-    ratio = surface_density_ratio(pairs, params.dp, params.lattice_sum)
+    if config.porous is None:
+        rho_star = summation_density(pairs, mass, local.lattice_sum)
+        ratio = surface_density_ratio(pairs, params.dp, local.lattice_sum)
+        div = velocity_divergence(pairs, u_star, rho, mass)
+    else:
+        # Every neighbour weighted by its apparent volume (see porous_surface_ratio):
+        # the compression measure rho*/rho0 is the volume fraction the support holds.
+        volume = mass / rho
+        ratio = porous_surface_ratio(pairs, volume, local.lattice_sum)
+        rho_star = rho * ratio
+        div = volume_divergence(pairs, u_star, volume)
+    div = div / local.gradient_factor
     # Wall particles are unknowns while they see water; a dry wall particle has P = 0.
     wet = jnp.any(gather(fluid, idx), axis=1)
     surface = free_surface_mask(ratio, params.theta, fluid) | (particles.wall & ~wet)
-    div = velocity_divergence(pairs, u_star, rho, mass) / params.gradient_factor
     # The support of a wall particle always reaches outside the fluid, so its
     # summation density is no measure of compression: walls use the divergence part only.
     gamma = jnp.where(fluid, params.gamma, 1.0)
     truncated = jnp.any(gather(surface & fluid, idx), axis=1) | surface
-    source = ppe_source(div, rho_star, rho, dt, gamma, truncated)
-    coeff = laplacian_coefficients(pairs, rho, mass, h) / params.laplacian_factor
+    # Dividing the Laplacian by its lattice factor l_i is multiplying the source by l_i,
+    # which keeps the operator symmetric when l_i varies from particle to particle.
+    source = ppe_source(div, rho_star, rho, dt, gamma, truncated) * local.laplacian_factor
+    water = params.density if config.porous is not None else None
+    coeff = laplacian_coefficients(pairs, rho, mass, h, water)
     # A dummy neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
     g_eff = gather(params.gravity - body_accel, idx)
     offset = jnp.where(gather(dummy, idx), params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)
@@ -186,19 +213,50 @@ def pressure_solve(
     return p, solved.residual
 
 
-def corrector(system: PressureSystem, p, r, u, u_star, r_star, acc, particles: Particles, params: Params, dt):
+def corrector(
+    system: PressureSystem,
+    p,
+    r,
+    u,
+    u_star,
+    r_star,
+    acc,
+    local: Local,
+    particles: Particles,
+    params: Params,
+    dt,
+    interface=None,
+):
     """Steps 6-7: ``u = u* - dt grad P / rho`` at r*, ``r = r + dt (u^n + u^{n+1}) / 2``, next dt.
 
     The symmetric gradient of section 4 for every fluid particle except those on
     the free surface, which take the renormalised gradient (see
-    :func:`~isph_jax.pressure.renormalised_pressure_acceleration`).
+    :func:`~isph_jax.pressure.renormalised_pressure_acceleration`). With a
+    porous medium the pressure accelerates the pore water, ``-grad P / rho_w``
+    with the apparent volumes (:func:`~isph_jax.pressure.pore_pressure_acceleration`),
+    so that still water is hydrostatic, ``P = rho_w g (h0 - z)``, inside the
+    medium as outside (PHYSICS.md section 10); ``interface`` ``[n]`` bool
+    marks the particles whose support spans the medium's surface (see
+    :func:`~isph_jax.physics.porosity.straddles_surface`), which take the
+    renormalised gradient too: it is exact for the hydrostatic field whatever
+    the arrangement, where the symmetric forms are not (measured on the
+    porous still-water tank: 33 m/s^2 RMS imbalance under the exact
+    hydrostatic pressure with the symmetric form, 0.005 m/s^2 renormalised).
     """
     fluid = particles.fluid
-    rho = params.density * _density(r)
-    a_p = pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
-    a_p = a_p / params.gradient_factor
-    a_s, ok = renormalised_pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
-    a_p = jnp.where((system.surface & ok)[:, None], a_s, a_p)
+    rho = local.density
+    if interface is None:
+        a_p = pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
+    else:
+        a_p = pore_pressure_acceleration(
+            system.pairs, p, rho, params.mass, params.density, particles.dummy, system.offset
+        )
+    a_p = a_p / local.gradient_factor[:, None]
+    a_s, ok = renormalised_pressure_acceleration(
+        system.pairs, p, rho, params.mass, particles.dummy, system.offset, params.density
+    )
+    renormalised = system.surface if interface is None else system.surface | interface
+    a_p = jnp.where((renormalised & ok)[:, None], a_s, a_p)
     u_new = jnp.where(fluid[:, None], u_star + dt * a_p, u_star)
     r_new = jnp.where(fluid[:, None], r + 0.5 * dt * (u + u_new), r_star)
     dt_next = time_step(_max_norm(u_new, fluid), _max_norm(acc, fluid), params)
@@ -211,11 +269,15 @@ def make_step(config: StepConfig):
     def step(state: State, particles: Particles, params: Params, dt):
         r, u = state.position, state.velocity
         idx, overflow, outside = neighbours.update(r, config.neighbours)
-        u_star, r_star, acc, body_accel = predictor(config, r, u, idx, particles, params, state.time, dt)
-        system = pressure_system(config, r_star, u_star, idx, particles, params, dt, body_accel)
+        spec = config.neighbours
+        periodic = None if spec.periodic_length is None else (spec.origin[0], spec.periodic_length)
+        medium = particles.medium if config.porous is not None else None
+        local = local_medium(medium, r, params, periodic, particles.fluid)
+        u_star, r_star, acc, body_accel = predictor(config, r, u, idx, local, particles, params, state.time, dt)
+        interface = None if config.porous is None else straddles_surface(local.porosity, idx)
+        system = pressure_system(config, r_star, u_star, idx, local, particles, params, dt, body_accel)
         p, residual = pressure_solve(config, system, state.pressure, r_star, particles, params, body_accel)
-        u_new, r_new, dt_next = corrector(system, p, r, u, u_star, r_star, acc, particles, params, dt)
-
+        u_new, r_new, dt_next = corrector(system, p, r, u, u_star, r_star, acc, local, particles, params, dt, interface)
         finite = jnp.all(jnp.isfinite(u_new)) & jnp.all(jnp.isfinite(p)) & jnp.isfinite(residual)
         flags = (
             jnp.where(overflow, int(Flag.NEIGHBOUR_OVERFLOW), 0)

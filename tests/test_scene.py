@@ -51,6 +51,13 @@ def test_builtin_scenes_listed_with_descriptions() -> None:
         "steep-solid-coarse",
         "mild-solid",
         "solitary-flat",
+        "steep-porous-beach",
+        "mild-porous-beach",
+        "steep-porous-layer",
+        "mild-porous-layer",
+        "porous-still-water",
+        "porous-dam-break",
+        "porous-channel",
     }
     assert all(isinstance(d, str) and d and "\n" not in d for d in scenes.values())
 
@@ -149,6 +156,7 @@ def test_toml_round_trip(name: str, tmp_path: Path) -> None:
         "description",
         "geometry",
         *(["wave"] if scene.wave else []),
+        *(["porous"] if scene.porous else []),
         "physics",
         "numerics",
         "run",
@@ -233,7 +241,7 @@ def test_bad_files_are_scene_errors(tmp_path: Path) -> None:
             {"scene": "dam-break", "numeric": {"dp": 0.01}},
             (
                 "unknown section [numeric] (did you mean [numerics]?); "
-                "allowed sections: [geometry], [wave], [physics], [numerics], [run]"
+                "allowed sections: [geometry], [wave], [porous], [physics], [numerics], [run]"
             ),
         ),
         ({"scene": "dam-break", "dp": 0.01}, "unknown key 'dp' (did you mean 'numerics.dp'?); allowed top-level keys:"),
@@ -242,7 +250,9 @@ def test_bad_files_are_scene_errors(tmp_path: Path) -> None:
             {"scene": "dambreak"},
             (
                 "unknown scene family 'dambreak' (did you mean 'dam-break'?); "
-                "built-in families: dam-break, mild-solid, poiseuille, solitary-flat, steep-solid, still-water"
+                "built-in families: dam-break, mild-porous-beach, mild-porous-layer, mild-solid, poiseuille, "
+                "porous-channel, porous-dam-break, porous-still-water, solitary-flat, steep-porous-beach, "
+                "steep-porous-layer, steep-solid, still-water"
             ),
         ),
         ({"name": "x"}, "missing key 'scene'"),

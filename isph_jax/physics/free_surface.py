@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..pairs import Pairs
+from ..pairs import Pairs, gather
 
 
 def surface_density_ratio(pairs: Pairs, dp, lattice_sum) -> jnp.ndarray:
@@ -18,6 +18,24 @@ def surface_density_ratio(pairs: Pairs, dp, lattice_sum) -> jnp.ndarray:
     exactly 1 for a particle with a full, undisturbed support.
     """
     return dp**2 * jnp.sum(pairs.w, axis=1) / lattice_sum
+
+
+def porous_surface_ratio(pairs: Pairs, volume, lattice_sum) -> jnp.ndarray:
+    """``rho_fs_i / rho_ref_i`` ``[n]`` in a scene with a porous medium: ``sum_j V_j W_ij / lattice_sum_i``.
+
+    ``V_j = (dp / sqrt(Nw_j))^2`` is particle j's apparent volume ``m / rho_j``
+    and ``lattice_sum_i`` the virtual-lattice sum at particle i's spacing, so
+    this is ``rho_fs / rho_ref`` of PHYSICS.md section 6 with each ``rho_j``
+    taken as the water density of the pore water (``rho_ref_i = rho_w
+    lattice_sum_i``): 1 for a full, undisturbed support in clear water and
+    inside a saturated medium alike, where the classical ``sum m W / rho_w``
+    reads Nw and flags the whole medium. Weighting each neighbour by its own
+    volume also keeps the ratio at 1 across the medium's surface, where the
+    spacing changes by ``1/sqrt(Nw)`` within one kernel support; it is the
+    same Shepard sum whose gradient the pressure force of a porous scene
+    contains (:func:`~isph_jax.pressure.pore_pressure_acceleration`).
+    """
+    return jnp.sum(gather(volume, pairs.idx) * pairs.w, axis=1) / lattice_sum
 
 
 def free_surface_mask(ratio, theta, candidates) -> jnp.ndarray:

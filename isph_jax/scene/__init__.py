@@ -17,6 +17,7 @@ from .schema import (
     load_scene,
     parse_set_options,
     scene_to_toml,
+    smoothing_length,
 )
 
 __all__ = [
@@ -33,4 +34,5 @@ __all__ = [
     "load_scene",
     "parse_set_options",
     "scene_to_toml",
+    "smoothing_length",
 ]

@@ -34,6 +34,24 @@ from scipy.spatial import cKDTree
 from .. import wavemaker
 from ..runup import Beach
 from ..state import Kind
+from .schema import smoothing_length
+
+
+@dataclass(frozen=True)
+class PorousRegion:
+    """The porous medium of a scene (host arrays).
+
+    polygons: outlines ``[m, 2]`` of the porous regions; particles ``[k, 2]``:
+    the porous particles (PHYSICS.md section 1), on the lattice of spacing
+    ``spacing = dp / sqrt(porosity)``, filling the regions; lattice: the column
+    and row spacing ``(ax, az)`` of that lattice.
+    """
+
+    polygons: tuple[np.ndarray, ...]
+    particles: np.ndarray
+    spacing: float
+    porosity: float
+    lattice: tuple[float, float]
 
 
 @dataclass(frozen=True)
@@ -48,7 +66,8 @@ class Layout:
     or None; built: the scene lengths as realised on the lattice; paddle
     ``[n]`` bool or None: the boundary particles of the piston wavemaker;
     beach: the plane beach on which runup is measured, or None; still_depth:
-    the still-water depth of a flume [m], or None.
+    the still-water depth of a flume [m], or None; porous: the porous medium
+    (its outline and porous particles), or None.
     """
 
     position: np.ndarray
@@ -64,6 +83,11 @@ class Layout:
     paddle: np.ndarray | None = None
     beach: Beach | None = None
     still_depth: float | None = None
+    porous: PorousRegion | None = None
+    relax: tuple[np.ndarray, np.ndarray] | None = None
+    """``(movable, interior)`` ``[n]`` bool: the particles the initial relaxation at porous
+    interfaces moves, and those whose support lies inside the water (see
+    :func:`isph_jax.physics.porosity.relax_interfaces`); None: no relaxation."""
 
     @property
     def n_fluid(self) -> int:
@@ -187,6 +211,64 @@ def container(vertices: np.ndarray, dp: float, h: float, arrangement: str, spaci
     return pts[inside], pts[solid], layer, nearest[solid]
 
 
+def near_regions(points: np.ndarray, polygons, tol: float) -> np.ndarray:
+    """``[n]`` bool: points inside any of the closed ``polygons`` or within ``tol`` of one."""
+    hit = np.zeros(len(points), bool)
+    for poly in polygons:
+        closed = np.vstack([poly, poly[:1]])
+        hit |= inside_polygon(points, poly) | (nearest_on_polyline(points, closed)[1] <= tol)
+    return hit
+
+
+OVERLAP_DP = 0.8
+"""Where the clear-water and porous lattices meet, a clear-lattice particle
+closer than this many dp to a porous-lattice particle is dropped (the two
+lattices are not commensurate, so some pairs start far closer than either
+spacing)."""
+
+
+def relax_masks(position: np.ndarray, kind: np.ndarray, depth: np.ndarray, outlines, h: float):
+    """``(movable, interior)`` for :attr:`Layout.relax`.
+
+    Fluid more than 2h below its surface (``depth`` ``[n]`` [m]) is interior;
+    interior fluid within 3h of one of the polylines ``outlines`` (closed) may move.
+    """
+    interior = (kind == Kind.FLUID) & (depth > 2.0 * h)
+    near = np.zeros(len(position), bool)
+    for line in outlines:
+        near |= nearest_on_polyline(position, np.vstack([line, line[:1]]))[1] < 3.0 * h
+    return interior & near, interior
+
+
+def porous_container(vertices: np.ndarray, polygons, dp: float, h: float, porosity: float, arrangement: str, depth):
+    """Like :func:`container`, with the water in porous regions on its own lattice; also returns the medium.
+
+    Clear water and every solid boundary sit on the lattice of spacing dp,
+    the water in the porous regions (``polygons``) on the lattice of spacing
+    ``s = dp / sqrt(porosity)`` (PHYSICS.md section 1), both fitted to
+    ``depth``; a clear-lattice particle closer than :data:`OVERLAP_DP` dp to a
+    porous-lattice one is dropped. Every particle has the mass ``rho_w dp^2``,
+    so a particle's area is ``dp^2 / Nw`` in the medium. The porous particles
+    are the porous lattice inside the regions (wet or dry). The solid boundary
+    stays on one lattice (no gaps where it passes under the medium) and counts
+    as clear (Nw = 1, see :func:`isph_jax.physics.porosity.local_medium`):
+    water in the medium within about h of a wall therefore sees a porosity
+    between Nw and 1, consistently with the mixture of wall and porous-lattice
+    particles in its support. Returns ``(inside, walls, layer, nearest,
+    PorousRegion)``.
+    """
+    s = dp / math.sqrt(porosity)
+    clear, coarse = fitted_spacing(dp, arrangement, depth), fitted_spacing(s, arrangement, depth)
+    in_c, walls, layer, nearest = container(vertices, dp, h, arrangement, clear)
+    in_p = container(vertices, s, h, arrangement, coarse)[0]
+    fluid_p = in_p[near_regions(in_p, polygons, 0.0)]
+    fluid_c = in_c[~near_regions(in_c, polygons, 0.0)]
+    if len(fluid_c) and len(fluid_p):
+        fluid_c = fluid_c[cKDTree(fluid_p).query(fluid_c)[0] >= OVERLAP_DP * dp]
+    region = PorousRegion(tuple(np.asarray(p, float) for p in polygons), fluid_p, s, porosity, coarse)
+    return np.concatenate([fluid_c, fluid_p]), walls, layer, nearest, region
+
+
 def assemble(
     fluid, walls, layer, surface, bounds, fluid_pressure=None, wall_pressure=None, periodic_length=None, body=None
 ) -> Layout:
@@ -233,7 +315,7 @@ def hydrostatic(z: np.ndarray, surface: float, density: float, g: float) -> np.n
 
 def _tank_scene(scene, column_width: float, column_height: float, tank_length: float, tank_height: float) -> Layout:
     n = scene.numerics
-    dp, h, arrangement = n.dp, n.h_over_dp * n.dp, n.lattice
+    dp, h, arrangement = n.dp, smoothing_length(scene), n.lattice
     spacing = fitted_spacing(dp, arrangement, column_height)
     ax, az = spacing
     length = snap(tank_length, ax)
@@ -271,7 +353,7 @@ def build_poiseuille(scene) -> Layout:
     """A channel between plane walls at z = 0 and z = H, periodic in x, fluid at rest."""
     g = scene.geometry
     n = scene.numerics
-    dp, h, arrangement = n.dp, n.h_over_dp * n.dp, n.lattice
+    dp, h, arrangement = n.dp, smoothing_length(scene), n.lattice
     spacing = fitted_spacing(dp, arrangement, g.channel_height)
     ax = spacing[0]
     length = snap(g.channel_length, ax)
@@ -289,6 +371,86 @@ def build_poiseuille(scene) -> Layout:
     bounds = ((0.0, length), (-band - h, height + band + h))
     layout = assemble(fluid, walls, layer, nearest, bounds, periodic_length=length)
     return dataclasses.replace(layout, built={"channel_length": length, "channel_height": height})
+
+
+def _porous_tank(scene) -> Layout:
+    """A tank with a rectangular porous block on its bed; still water, or a dam-break column before the block."""
+    g, n = scene.geometry, scene.numerics
+    dp, h, arrangement = n.dp, smoothing_length(scene), n.lattice
+    dam = "column_height" in g
+    depth = g.column_height if dam else g.water_depth
+    ax, az = fitted_spacing(dp, arrangement, depth)
+    length = snap(g.tank_length, ax)
+    height = max(snap(g.tank_height, az), depth)
+    vertices = np.array([[0.0, height], [0.0, 0.0], [length, 0.0], [length, height]])
+    x0, x1 = g.block_start, min(g.block_start + g.block_width, length)
+    block = np.array([[x0, 0.0], [x1, 0.0], [x1, g.block_height], [x0, g.block_height]])
+    inside, walls, layer, nearest, region = porous_container(
+        vertices, [block], dp, h, scene.porous.porosity, arrangement, depth
+    )
+
+    def level(x):
+        return np.where(x < g.column_width, depth, g.downstream_depth) if dam else np.full(len(x), depth)
+
+    fluid = inside[inside[:, 1] < level(inside[:, 0])]
+    grav, rho = abs(scene.physics.gravity[1]), scene.physics.density
+    band = boundary_band(h, dp)
+    bounds = ((-band - h, length + band + h), (-band - h, 1.5 * height + band))
+    layout = assemble(
+        fluid,
+        walls,
+        layer,
+        nearest,
+        bounds,
+        hydrostatic(fluid[:, 1], level(fluid[:, 0]), rho, grav),
+        hydrostatic(walls[:, 1], level(np.clip(walls[:, 0], 0.0, length)), rho, grav),
+    )
+    built = {"tank_length": length, "tank_height": height, "block_start": x0, "block_width": x1 - x0}
+    built |= {"column_width": g.column_width, "column_height": depth} if dam else {"water_depth": depth}
+    below = np.concatenate([level(fluid[:, 0]) - fluid[:, 1], np.zeros(len(walls))])
+    relax = relax_masks(layout.position, layout.kind, below, region.polygons, h)
+    return dataclasses.replace(layout, built=built, porous=region, relax=relax)
+
+
+def build_porous_channel(scene) -> Layout:
+    """A channel between plane walls filled with a uniform porous medium, periodic in x, water at rest.
+
+    The water sits on the porous lattice, the walls on the clear one (as in
+    every scene, see :func:`porous_container`); the porous particles fill the
+    channel and repeat one kernel support beyond both ends of the period, so
+    the porosity is uniform across the periodic seam.
+    """
+    g, n = scene.geometry, scene.numerics
+    nw = scene.porous.porosity
+    dp, h, arrangement = n.dp, smoothing_length(scene), n.lattice
+    s = dp / math.sqrt(nw)
+    coarse = fitted_spacing(s, arrangement, g.channel_height)
+    length = snap(g.channel_length, coarse[0])
+    height = g.channel_height
+    fluid = lattice_fill(0.0, length - 1e-9 * s, 0.0, height, s, arrangement, coarse)
+    fluid = fluid[(fluid[:, 1] > 0) & (fluid[:, 1] < height)]
+    # Clear-lattice walls with a whole number of columns in the period.
+    clear = fitted_spacing(dp, arrangement, height)
+    clear = (length / max(1, round(length / clear[0])), clear[1])
+    clear = (clear[0], dp * dp / clear[0])
+    band = boundary_band(h, dp)
+    pts = lattice_fill(0.0, length - 1e-9 * dp, -band, height + band, dp, arrangement, clear)
+    z = pts[:, 1]
+    walls = pts[(z < 0) | (z > height)]
+    wz = walls[:, 1]
+    depth = np.where(wz < 0, -wz, wz - height)
+    nearest = np.stack([walls[:, 0], np.where(wz < 0, 0.0, height)], axis=1)
+    bounds = ((0.0, length), (-band - h, height + band + h))
+    layout = assemble(fluid, walls, np.where(depth < dp, 0, 1), nearest, bounds, periodic_length=length)
+    markers = np.concatenate([fluid + np.array([k * length, 0.0]) for k in (-1, 0, 1)])
+    markers = markers[(markers[:, 0] > -2.0 * h - s) & (markers[:, 0] < length + 2.0 * h + s)]
+    outline = np.array([[0.0, 0.0], [length, 0.0], [length, height], [0.0, height]])
+    region = PorousRegion((outline,), markers, s, nw, coarse)
+    # Relax next to the walls only (the ends of the period are no interface).
+    walls_line = np.array([[-length, 0.0], [2 * length, 0.0]]), np.array([[-length, height], [2 * length, height]])
+    relax = relax_masks(layout.position, layout.kind, np.full(len(layout.kind), np.inf), walls_line, h)
+    built = {"channel_length": length, "channel_height": height}
+    return dataclasses.replace(layout, built=built, porous=region, relax=relax)
 
 
 SPLASH_HEIGHT = 10.0
@@ -331,7 +493,7 @@ def build_flume(scene) -> Layout:
     under the local surface.
     """
     g, w, n = scene.geometry, scene.wave, scene.numerics
-    dp, h, arrangement = n.dp, n.h_over_dp * n.dp, n.lattice
+    dp, h, arrangement = n.dp, smoothing_length(scene), n.lattice
     h0 = g.still_depth
     H = w.height_ratio * h0
     grav = abs(scene.physics.gravity[1])
@@ -341,18 +503,36 @@ def build_flume(scene) -> Layout:
     x_left, crest = flume_extent(scene)
     x_left = round(x_left / ax) * ax
     end = x_left + snap(g.flume_length - x_left, ax)
+    polygons = []
     if "slope_cot" in g:
         toe, cot = g.flat_length, g.slope_cot
         z_end = (end - toe) / cot
         beach = Beach(toe_x=toe, slope_cot=cot, end_x=end, still_depth=h0)
         bed = [[toe, 0.0], [end, z_end]]
+        if scene.porous:
+            # The beach face is the top of the medium; a layer lies on a solid slope whose
+            # toe is layer_offset further on, a permeable beach fills the whole triangle.
+            solid_toe = toe + g.layer_offset if "layer_offset" in g else math.inf
+            if solid_toe < end:
+                bed = [[solid_toe, 0.0], [end, (end - solid_toe) / cot]]
+                polygons = [np.array([[toe, 0.0], [end, z_end], bed[1], bed[0]])]
+            else:
+                bed = [[end, 0.0]]
+                polygons = [np.array([[toe, 0.0], [end, z_end], [end, 0.0]])]
     else:
         z_end, beach, bed = 0.0, None, [[end, 0.0]]
     top = max(snap(2.0 * h0, az), z_end)
     vertices = [[x_left, top], [x_left, 0.0], *bed]
-    if z_end < top - 1e-9 * dp:
+    if bed[-1][1] < top - 1e-9 * dp:
         vertices.append([end, top])
-    inside, walls, layer, nearest = container(np.array(vertices), dp, h, arrangement, spacing)
+    vertices = np.array(vertices)
+    if polygons:
+        inside, walls, layer, nearest, region = porous_container(
+            vertices, polygons, dp, h, scene.porous.porosity, arrangement, h0
+        )
+    else:
+        inside, walls, layer, nearest = container(vertices, dp, h, arrangement, spacing)
+        region = None
 
     def water_line(x, z):
         """Surface elevation and initial velocity ``[n, 2]`` at points (x, z)."""
@@ -381,7 +561,15 @@ def build_flume(scene) -> Layout:
         built |= {"flat_length": beach.toe_x, "slope_cot": beach.slope_cot}
     if crest is not None:
         built["crest_x"] = crest
-    return dataclasses.replace(layout, velocity=velocity, built=built, paddle=paddle, beach=beach, still_depth=h0)
+    relax = None
+    if region is not None:
+        if "layer_offset" in g:
+            built["layer_offset"] = g.layer_offset
+        below = np.concatenate([surface[keep] - fluid[:, 1], np.zeros(len(walls))])
+        relax = relax_masks(layout.position, layout.kind, below, region.polygons, h)
+    return dataclasses.replace(
+        layout, velocity=velocity, built=built, paddle=paddle, beach=beach, still_depth=h0, porous=region, relax=relax
+    )
 
 
 BUILDERS = {
@@ -391,6 +579,13 @@ BUILDERS = {
     "steep-solid": build_flume,
     "mild-solid": build_flume,
     "solitary-flat": build_flume,
+    "steep-porous-beach": build_flume,
+    "mild-porous-beach": build_flume,
+    "steep-porous-layer": build_flume,
+    "mild-porous-layer": build_flume,
+    "porous-still-water": _porous_tank,
+    "porous-dam-break": _porous_tank,
+    "porous-channel": build_porous_channel,
 }
 
 

@@ -1,8 +1,9 @@
 """Scene schema: the typed, validated description of one simulation.
 
 A scene is plain data: a family (``scene = "dam-break"``), a few top-level
-labels, and four sections -- ``[geometry]`` (family-specific), ``[physics]``,
-``[numerics]`` and ``[run]`` (common to all families).  Scenes are read from
+labels, and its sections -- ``[geometry]``, ``[wave]`` and ``[porous]``
+(family-specific; the last two only for families with a wave or a porous
+medium), ``[physics]``, ``[numerics]`` and ``[run]`` (common to all families).  Scenes are read from
 TOML, from a dict of the same shape, or from a built-in scene file, and are
 validated completely by :func:`load_scene` before any compute runs: every
 type and range problem is collected and reported at once in one
@@ -41,10 +42,16 @@ Kind = Literal["float", "int", "bool", "vec2", "floats", "str", "choice"]
 list of finite floats (possibly empty), free string, and a string from a
 fixed set of choices."""
 
-SECTIONS: tuple[str, ...] = ("geometry", "wave", "physics", "numerics", "run")
-"""Section names, in the order they are written out. ``[geometry]`` and
-``[wave]`` hold the family's own fields (``[wave]`` is empty, and not
-written out, for families without a wave)."""
+SECTIONS: tuple[str, ...] = ("geometry", "wave", "porous", "physics", "numerics", "run")
+"""Section names, in the order they are written out. ``[geometry]``,
+``[wave]`` and ``[porous]`` hold the family's own fields (``[wave]`` and
+``[porous]`` are empty, and not written out, for families without a wave or
+a porous medium)."""
+
+FAMILY_SECTIONS: tuple[str, ...] = ("geometry", "wave", "porous")
+"""The sections whose fields a family declares."""
+
+OPTIONAL_SECTIONS: tuple[str, ...] = ("wave", "porous")
 
 DTYPES: tuple[str, ...] = ("float64", "float32")
 
@@ -215,8 +222,8 @@ _DEFAULTABLE = {"dtype"} | {f"{s}.{f.name}" for s, fs in COMMON_FIELDS.items() f
 class Family:
     """A scene family: its geometry fields, default changes and cross-checks.
 
-    ``geometry`` and ``wave`` declare the family's ``[geometry]`` and
-    ``[wave]`` fields (with their defaults).  ``defaults`` maps dotted common field names (``"numerics.dp"``,
+    ``geometry``, ``wave`` and ``porous`` declare the family's ``[geometry]``,
+    ``[wave]`` and ``[porous]`` fields (with their defaults).  ``defaults`` maps dotted common field names (``"numerics.dp"``,
     ``"dtype"``) to this family's default.  ``check`` receives a scene whose
     fields are all typed and in range and yields one line per cross-field
     problem; the common cross-checks run in addition.  Register a family as
@@ -228,9 +235,10 @@ class Family:
     defaults: Mapping[str, Any] = field(default_factory=dict)
     check: Callable[[Scene], Iterable[str]] | None = None
     wave: tuple[Field, ...] = ()
+    porous: tuple[Field, ...] = ()
 
     def __post_init__(self) -> None:
-        for section in ("geometry", "wave"):
+        for section in FAMILY_SECTIONS:
             names = [f.name for f in getattr(self, section)]
             if len(set(names)) != len(names):
                 raise ValueError(f"duplicate {section} field names in {names}")
@@ -241,7 +249,7 @@ class Family:
 
     def fields(self, section: str) -> tuple[Field, ...]:
         """The fields of ``section`` (one of :data:`SECTIONS`) for this family."""
-        if section in ("geometry", "wave"):
+        if section in FAMILY_SECTIONS:
             return getattr(self, section)
         return COMMON_FIELDS[section]
 
@@ -305,6 +313,7 @@ class Scene:
     description: str
     geometry: Section
     wave: Section
+    porous: Section
     physics: Section
     numerics: Section
     run: Section
@@ -320,7 +329,7 @@ class Scene:
         }
         for section in SECTIONS:
             values = getattr(self, section)
-            if values or section != "wave":
+            if values or section not in OPTIONAL_SECTIONS:
                 out[section] = {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
         return out
 
@@ -331,6 +340,17 @@ class Scene:
     def with_overrides(self, overrides: Mapping[str, Any]) -> Scene:
         """A new validated scene with fields changed; keys as in :func:`load_scene`."""
         return load_scene(self, overrides)
+
+
+def smoothing_length(scene: Scene) -> float:
+    """``h = h_over_dp dp``, divided by ``sqrt(Nw)`` in the whole domain when the scene has a porous medium.
+
+    PHYSICS.md section 1: inside the medium particles are ``dp / sqrt(Nw)``
+    apart, and h keeps ``h_over_dp`` spacings there.
+    """
+    n = scene.numerics
+    h = n.h_over_dp * n.dp
+    return h / math.sqrt(scene.porous.porosity) if scene.porous else h
 
 
 # --------------------------------------------------------------------------
@@ -879,10 +899,10 @@ def _flume_checks(scene: Scene) -> Iterator[str]:
     from .. import wavemaker
     from .build import flume_extent
 
-    g, w, n = scene.geometry, scene.wave, scene.numerics
+    g, w = scene.geometry, scene.wave
     h0 = g.still_depth
     H = w.height_ratio * h0
-    h = n.h_over_dp * n.dp
+    h = smoothing_length(scene)
     sloped = "slope_cot" in g
     end = g.flume_length
     if sloped:
@@ -927,20 +947,163 @@ def _flume_checks(scene: Scene) -> Iterator[str]:
         )
 
 
-def _flume_family(description: str, geometry, wave, t_end: float, output_interval: float) -> Family:
+POROUS_DEFAULTS = {"numerics.theta": 0.9}
+"""Common defaults of the porous families. theta = 0.9: with h = 1.2 dp / sqrt(Nw) the
+kernel spans 1.71 spacings in clear water, where the second row below a flat surface
+sums to 0.945 of a full support (0.996 at h = 1.2 dp), so a threshold of 0.95 .. 0.97
+cuts through that row and its flag flickers; measured in still water at h = 1.71 dp:
+RMS speed 0.013 m/s at theta = 0.95 and 0.0011 m/s at theta = 0.9."""
+
+PERMEABILITY_RANGE = Range(1.0e-12, 1.0e-2)
+"""Permeabilities a scene accepts [m^2]; the study spans 1.21e-10 .. 1.21e-4."""
+
+
+def _porous_fields(permeability: float, grain_diameter: float = 0.0, flume: bool = False) -> tuple[Field, ...]:
+    """The ``[porous]`` section (PHYSICS.md sections 3, 4): one medium for all porous regions of a scene."""
+    fields = [
+        Field(
+            "porosity",
+            "float",
+            0.49,
+            "porosity Nw of the medium (its pore volume fraction); sets h = h_over_dp dp / sqrt(Nw) everywhere",
+            bounds=Range(0.2, 0.95),
+        ),
+        Field(
+            "permeability",
+            "float",
+            permeability,
+            "intrinsic permeability Kp of the Ergun resistance; 0 = from porous.grain_diameter",
+            unit="m^2",
+            bounds=NON_NEGATIVE,
+        ),
+        Field(
+            "grain_diameter",
+            "float",
+            grain_diameter,
+            "grain diameter D, giving Kp = D^2 Nw^3 / (150 (1 - Nw)^2) (Kozeny-Carman); 0 = use porous.permeability",
+            unit="m",
+            bounds=NON_NEGATIVE,
+        ),
+        Field(
+            "drag_weight",
+            "choice",
+            "local",
+            "where the Ergun drag acts: local = with the local Nw_i wherever Nw_i < 1; "
+            "indicator = also scaled by (1 - Nw_i)/(1 - Nw), fading through the surface layer",
+            choices=("local", "indicator"),
+        ),
+    ]
+    if flume:
+        fields.append(
+            Field(
+                "solid_runup_over_h0",
+                "float",
+                0.0,
+                "runup Rs/h0 of the same wave on the same slope when solid, for runup_ratio = R/Rs; "
+                "0 = the runup law's prediction",
+                bounds=NON_NEGATIVE,
+            )
+        )
+    return tuple(fields)
+
+
+def permeability_of(scene: Scene) -> float:
+    """The scene's intrinsic permeability Kp [m^2] (given, or from the grain diameter)."""
+    p = scene.porous
+    if p.permeability > 0:
+        return p.permeability
+    nw = p.porosity
+    return p.grain_diameter**2 * nw**3 / (150.0 * (1.0 - nw) ** 2)
+
+
+def _porous_checks(scene: Scene) -> Iterator[str]:
+    p = scene.porous
+    if not p:
+        return
+    if (p.permeability > 0) == (p.grain_diameter > 0):
+        yield (
+            f"porous.permeability = {_fmt(p.permeability)} and porous.grain_diameter = {_fmt(p.grain_diameter)}: "
+            "give exactly one of them (the other 0)"
+        )
+        return
+    kp = permeability_of(scene)
+    if kp not in PERMEABILITY_RANGE:
+        given = (
+            f"porous.permeability = {_fmt(p.permeability)}"
+            if p.permeability > 0
+            else f"porous.grain_diameter = {_fmt(p.grain_diameter)} gives Kp = {_num(kp)} m^2 (Kozeny-Carman) and"
+        )
+        yield f"{given} is outside {PERMEABILITY_RANGE} [m^2]"
+
+
+def _with_porous_checks(check: Callable[[Scene], Iterable[str]] | None) -> Callable[[Scene], Iterator[str]]:
+    def checks(scene: Scene) -> Iterator[str]:
+        yield from _porous_checks(scene)
+        if check is not None:
+            yield from check(scene)
+
+    return checks
+
+
+def _layer_offset(default: float) -> Field:
+    return length(
+        "layer_offset",
+        default,
+        "horizontal offset Lb of the solid slope's toe behind the layer's toe (thickness normal to the slope "
+        "T = Lb sin phi); a solid toe at or beyond the flume end leaves the whole beach porous",
+    )
+
+
+def _flume_family(description: str, geometry, wave, t_end: float, output_interval: float, porous=()) -> Family:
     """A flume family: dp = 0.01 m, dt_max = 1e-3 s (the CFL limit governs the waves), the flume cross-checks."""
     return Family(
         description=description,
         geometry=geometry,
         wave=wave,
+        porous=porous,
         defaults={
             "numerics.dp": 0.01,
             "numerics.dt_max": 1.0e-3,
             "run.t_end": t_end,
             "run.output_interval": output_interval,
-        },
-        check=_flume_checks,
+        }
+        | (POROUS_DEFAULTS if porous else {}),
+        check=_with_porous_checks(_flume_checks) if porous else _flume_checks,
     )
+
+
+def _porous_tank_checks(scene: Scene) -> Iterator[str]:
+    g = scene.geometry
+    yield from _porous_checks(scene)
+    if g.block_start + g.block_width > g.tank_length:
+        yield (
+            f"geometry.block_start + geometry.block_width = {_num(g.block_start + g.block_width)} m is beyond "
+            f"geometry.tank_length = {_fmt(g.tank_length)}: the block must lie in the tank"
+        )
+    top = g.column_height if "column_height" in g else g.water_depth
+    for name, value in (("geometry.block_height", g.block_height), (_water_name(g), top)):
+        if value > g.tank_height:
+            yield f"{name} = {_fmt(value)} is above geometry.tank_height = {_fmt(g.tank_height)}: it must fit in the tank"
+    if "column_width" in g:
+        if g.column_width > g.block_start:
+            yield (
+                f"geometry.column_width = {_fmt(g.column_width)} is beyond geometry.block_start = "
+                f"{_fmt(g.block_start)}: the water column must stand in front of the porous dam"
+            )
+        if g.downstream_depth >= g.column_height:
+            yield (
+                f"geometry.downstream_depth = {_fmt(g.downstream_depth)} is not below geometry.column_height = "
+                f"{_fmt(g.column_height)}"
+            )
+
+
+def _water_name(g) -> str:
+    return "geometry.column_height" if "column_height" in g else "geometry.water_depth"
+
+
+def _porous_channel_checks(scene: Scene) -> Iterator[str]:
+    yield from _porous_checks(scene)
+    yield from _poiseuille_checks(scene)
 
 
 FAMILIES: dict[str, Family] = {
@@ -1001,6 +1164,94 @@ FAMILIES: dict[str, Family] = {
         _wave_fields(0.2, (1.5, 3.0, 4.5)),
         t_end=4.5,
         output_interval=0.01,
+    ),
+    "steep-porous-beach": _flume_family(
+        "a solitary wave running up a permeable 1:2.08 beach: the whole triangle x >= 2.07 m porous",
+        _flume_fields(2.07, 2.08, 3.0),
+        _wave_fields(0.163, (1.0, 1.5, 2.0)),
+        t_end=4.5,
+        output_interval=0.02,
+        porous=_porous_fields(3.02e-7, flume=True),
+    ),
+    "mild-porous-beach": _flume_family(
+        "a solitary wave running up a permeable 1:20 beach: the whole triangle x >= 2.0 m porous",
+        _flume_fields(2.0, 20.0, 10.0),
+        _wave_fields(0.28, (1.0, 1.5, 2.0)),
+        t_end=10.0,
+        output_interval=0.02,
+        porous=_porous_fields(3.02e-7, flume=True),
+    ),
+    "steep-porous-layer": _flume_family(
+        "a solitary wave running up a porous layer on a solid 1:2.08 slope (layer toe at x = 2.07 m)",
+        (*_flume_fields(2.07, 2.08, 3.0), _layer_offset(0.30)),
+        _wave_fields(0.163, (1.0, 1.5, 2.0)),
+        t_end=4.5,
+        output_interval=0.02,
+        porous=_porous_fields(3.02e-7, flume=True),
+    ),
+    "mild-porous-layer": _flume_family(
+        "a solitary wave running up a porous layer on a solid 1:20 slope (layer toe at x = 2.0 m)",
+        (*_flume_fields(2.0, 20.0, 10.0), _layer_offset(1.50)),
+        _wave_fields(0.28, (1.0, 1.5, 2.0)),
+        t_end=10.0,
+        output_interval=0.02,
+        porous=_porous_fields(3.02e-7, flume=True),
+    ),
+    "porous-still-water": Family(
+        description="a tank of water at rest with a porous block standing on the bed through the surface",
+        geometry=(
+            length("tank_length", 0.6, "inner length of the tank"),
+            length("tank_height", 0.5, "inner height of the tank"),
+            length("water_depth", 0.3, "depth of the water at rest"),
+            length("block_start", 0.2, "x of the block's left face"),
+            length("block_width", 0.2, "width of the block"),
+            length("block_height", 0.4, "height of the block above the bed"),
+        ),
+        porous=_porous_fields(1.21e-6),
+        defaults={"physics.turbulence": False, "numerics.dp": 0.01, "run.t_end": 1.0, "run.output_interval": 0.1}
+        | POROUS_DEFAULTS,
+        check=_porous_tank_checks,
+    ),
+    "porous-dam-break": Family(
+        description="dam break through a porous dam of crushed rock (Liu et al. 1999)",
+        geometry=(
+            length("tank_length", 0.892, "inner length of the tank"),
+            length("tank_height", 0.45, "inner height of the tank"),
+            length("column_width", 0.281, "width of the water column behind the gate"),
+            length("column_height", 0.24, "depth of the water column"),
+            Field(
+                "downstream_depth",
+                "float",
+                0.022,
+                "still water beyond the gate, in and past the dam",
+                "m",
+                NON_NEGATIVE,
+            ),
+            length("block_start", 0.30, "x of the dam's upstream face"),
+            length("block_width", 0.29, "width of the dam"),
+            length("block_height", 0.30, "height of the dam"),
+        ),
+        porous=_porous_fields(0.0, grain_diameter=0.0159),
+        defaults={"numerics.dp": 0.005, "run.t_end": 2.2, "run.output_interval": 0.1} | POROUS_DEFAULTS,
+        check=_porous_tank_checks,
+    ),
+    "porous-channel": Family(
+        description="gravity-driven flow through a uniform porous medium between plane walls, periodic in x",
+        geometry=(
+            length("channel_height", 0.05, "distance between the walls"),
+            length("channel_length", 0.05, "periodic length of the channel in x"),
+        ),
+        porous=_porous_fields(3.02e-7),
+        defaults={
+            "physics.gravity": (9.81, 0.0),
+            "physics.turbulence": False,
+            "numerics.dp": 0.0025,
+            "numerics.dt_max": 2.5e-4,
+            "run.t_end": 0.2,
+            "run.output_interval": 0.02,
+        }
+        | POROUS_DEFAULTS,
+        check=_porous_channel_checks,
     ),
 }
 """Scene families by name; add entries to register new families."""

@@ -1,0 +1,178 @@
+"""Runup against permeability on the steep permeable beach and the steep porous layers.
+
+For each series (``--series``: ``beach:0.163``, ``beach:0.25`` = the whole 1:2.08
+beach porous at H/h0 = 0.163 / 0.25; ``layer:0.30`` ... = a porous layer of
+horizontal offset Lb [m] over the solid slope at H/h0 = 0.163) it runs every
+permeability of ``--kp`` (default: the study's twelve, 1.21e-10 .. 1.21e-4 m^2)
+and, once per wave height, the solid slope at the same spacing for the
+reference runup Rs. Prints and saves R/h0 and R/Rs per point, and whether the
+runup is monotone in Kp.
+
+Run::
+
+    python benchmarks/permeability_sweep.py [--dp 0.02] [--series beach:0.163,beach:0.25,layer:0.30,layer:0.45,layer:1.00]
+        [--kp 1.21e-10,3.02e-7,1.21e-4] [--resume]
+
+Writes ``benchmarks/results/permeability_sweep.json`` and ``.csv`` after every
+point (``--resume`` skips points already there) and ``.png`` (runup vs Kp on
+log axes, the solid runup as a dashed line) when matplotlib is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import isph_jax
+from isph_jax import SimulationError
+
+RESULTS = Path(__file__).resolve().parent / "results"
+STUDY_KP = (
+    1.21e-10,
+    1.88e-10,
+    7.54e-10,
+    1.21e-9,
+    3.02e-9,
+    3.02e-7,
+    1.21e-6,
+    2.71e-6,
+    4.82e-6,
+    7.54e-6,
+    3.02e-5,
+    1.21e-4,
+)
+DEFAULT_SERIES = "beach:0.163,beach:0.25,layer:0.30,layer:0.45,layer:1.00"
+T_END = 4.5
+
+
+def run_point(kind: str, value: float, kp: float | None, dp: float, solid_rs: float | None = None) -> dict:
+    """One run: ``kind`` beach (value = H/h0), layer (value = Lb, H/h0 = 0.163) or solid (value = H/h0)."""
+    over = {"dp": dp, "t_end": T_END}
+    if kind == "solid":
+        name, over["height_ratio"] = "steep-solid", value
+    elif kind == "beach":
+        name, over["height_ratio"], over["permeability"] = "steep-porous-beach", value, kp
+    else:
+        name, over["layer_offset"], over["permeability"] = "steep-porous-layer", value, kp
+    if solid_rs and kind != "solid":
+        over["solid_runup_over_h0"] = solid_rs
+    scene = isph_jax.load_scene(name, over)
+    try:
+        s = isph_jax.run(scene, keep_frames=False).summary
+        status = "ok"
+    except SimulationError as err:
+        s, status = err.summary, str(err)
+    return {
+        "series": kind if kind == "solid" else f"{kind}:{value:g}",
+        "scene": name,
+        "H_over_h0": scene.wave.height_ratio,
+        "layer_offset": scene.geometry.get("layer_offset"),
+        "permeability": kp,
+        "dp": dp,
+        "status": status,
+        "runup_over_h0": s.get("runup_over_h0"),
+        "runup_ratio": s.get("runup_ratio"),
+        "runup_at_beach_end": s.get("runup_at_beach_end"),
+        "steps": s.get("steps"),
+        "wall_s": s.get("wall_time_s"),
+        "max_ppe_residual": s.get("max_ppe_residual"),
+        "n_fluid": s.get("n_fluid"),
+    }
+
+
+def _save(points: list[dict]) -> None:
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "permeability_sweep.json").write_text(json.dumps(points, indent=1))
+    keys = list(points[0])
+    with open(RESULTS / "permeability_sweep.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, keys)
+        w.writeheader()
+        w.writerows(points)
+
+
+def _plot(points: list[dict]) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for k, series in enumerate(sorted({p["series"] for p in points if p["series"] != "solid"})):
+        pts = sorted(
+            (p for p in points if p["series"] == series and p["runup_over_h0"]), key=lambda p: p["permeability"]
+        )
+        ax.semilogx(
+            [p["permeability"] for p in pts], [p["runup_over_h0"] for p in pts], "o-", color=f"C{k}", label=series
+        )
+    for p in points:
+        if p["series"] == "solid" and p["runup_over_h0"]:
+            ax.axhline(p["runup_over_h0"], ls="--", color="0.4", lw=1)
+            ax.text(1.3e-10, p["runup_over_h0"], f" solid, H/h0 = {p['H_over_h0']:g}", va="bottom", fontsize=8)
+    ax.set_xlabel("permeability Kp [m$^2$]")
+    ax.set_ylabel("runup R/h0")
+    ax.set_title(f"Steep 1:2.08 beach, dp = {points[0]['dp']:g} m")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(RESULTS / "permeability_sweep.png", dpi=120)
+
+
+def monotone(points: list[dict], series: str) -> bool | None:
+    """Whether R/h0 of ``series`` falls (weakly) as Kp grows; None with fewer than two points."""
+    pts = sorted((p for p in points if p["series"] == series and p["runup_over_h0"]), key=lambda p: p["permeability"])
+    r = np.array([p["runup_over_h0"] for p in pts])
+    return None if len(r) < 2 else bool(np.all(np.diff(r) <= 0))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dp", type=float, default=0.02)
+    ap.add_argument("--series", default=DEFAULT_SERIES)
+    ap.add_argument("--kp", default=",".join(f"{k:g}" for k in STUDY_KP))
+    ap.add_argument("--resume", action="store_true")
+    args = ap.parse_args(argv)
+    kps = [float(k) for k in args.kp.split(",")]
+    series = [(s.split(":")[0], float(s.split(":")[1])) for s in args.series.split(",")]
+    path = RESULTS / "permeability_sweep.json"
+    points = json.loads(path.read_text()) if args.resume and path.exists() else []
+
+    def done(series_name, kp):
+        return any(p["series"] == series_name and p["permeability"] == kp and p["dp"] == args.dp for p in points)
+
+    solid: dict[float, float | None] = {}
+    for kind, value in series:
+        height = value if kind == "beach" else 0.163
+        if height not in solid:
+            old = [p for p in points if p["series"] == "solid" and p["H_over_h0"] == height and p["dp"] == args.dp]
+            if not old:
+                old = [run_point("solid", height, None, args.dp)]
+                points += old
+                _save(points)
+            solid[height] = old[0]["runup_over_h0"]
+            print(f"solid H/h0 = {height:g}: R/h0 = {solid[height]}", flush=True)
+        for kp in kps:
+            name = f"{kind}:{value:g}"
+            if done(name, kp):
+                continue
+            p = run_point(kind, value, kp, args.dp, solid[height])
+            points.append(p)
+            _save(points)
+            print(
+                f"{name:12s} Kp = {kp:9.3g}  R/h0 = {p['runup_over_h0']}  R/Rs = {p['runup_ratio']}  "
+                f"{p['wall_s'] or 0:.0f} s  {p['status'][:60]}",
+                flush=True,
+            )
+    for kind, value in series:
+        print(f"{kind}:{value:g}: runup monotone (non-increasing) in Kp: {monotone(points, f'{kind}:{value:g}')}")
+    _plot(points)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,300 @@
+"""Apparent porosity and density of porous media [T5-T9], PHYSICS.md section 3.
+
+Porous particles mark where the medium is, on a lattice of spacing
+``s_p = dp / sqrt(Nw)``. Particle i sees the porous-medium density
+``rho_p_i = sum_j m_p W_ij`` over porous particles j, and
+
+    Nw_i = 1 - (1 - Nw) rho_p_i / rho_p,   clipped to [Nw, 1],
+
+``rho_p`` the same sum deep inside the medium. The ratio ``f_i = rho_p_i /
+rho_p`` (the *fill*: 0 in clear water, 1 deep in the medium) depends only on
+where i is, never on time, because porous particles never move. It is
+therefore computed once, exactly, at the nodes of a fine grid (spacing
+``dp / 4``; :func:`fill_grid`, host side) and interpolated bilinearly at the
+particle positions every step (:func:`fill_at`): the porous particles take no
+part in the neighbour lists and cost nothing per step. The interpolation error
+is below 5e-3 of the fill at worst and 1e-3 RMS (tests/test_porous.py
+compares it with the direct sum), 2.4e-3 at worst in porosity at Nw = 0.49. ``Nw`` itself stays a traced parameter, so runs are differentiable in it.
+
+Lattice factors. A particle in the medium has neighbours at spacing
+``dp / sqrt(Nw_i)``, so ``h`` spans a different number of spacings than in
+clear water (``kappa = h sqrt(Nw_i) / dp``: 1.2 deep in the medium, 1.71 in
+clear water at Nw = 0.49). The discrete kernel sum, gradient and Laplacian
+factors that normalise SPH sums on the undisturbed lattice (see
+:mod:`isph_jax.kernels`) depend on kappa; they are tabulated once per scene
+over the range of kappa it can see and interpolated per particle
+(:func:`lattice_factors`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+GRID_SPACING_DP = 0.25
+"""Spacing of the fill grid in particle spacings dp."""
+
+TABLE_POINTS = 65
+"""Points of the lattice-factor tables over kappa."""
+
+
+class Medium(NamedTuple):
+    """Static data of the porous medium of a scene (device arrays).
+
+    origin ``[2]`` [m] and spacing [m] of the fill grid, fill ``[gx, gz]``
+    (0 outside the grid's outer ring); kappa ``[m]`` increasing, and the
+    lattice kernel sum, gradient and Laplacian factors at each kappa ``[m]``.
+    """
+
+    origin: jnp.ndarray
+    spacing: jnp.ndarray
+    fill: jnp.ndarray
+    kappa: jnp.ndarray
+    lattice_sum: jnp.ndarray
+    gradient_factor: jnp.ndarray
+    laplacian_factor: jnp.ndarray
+
+
+class Local(NamedTuple):
+    """Per-particle medium quantities of one step ``[n]``.
+
+    porosity Nw_i; density: apparent density ``Nw_i rho_w`` [kg/m^3];
+    lattice_sum, gradient_factor, laplacian_factor: the lattice normalisations
+    at the particle's local spacing (scalars broadcast when there is no medium).
+    """
+
+    porosity: jnp.ndarray
+    density: jnp.ndarray
+    lattice_sum: jnp.ndarray
+    gradient_factor: jnp.ndarray
+    laplacian_factor: jnp.ndarray
+
+
+def kozeny_carman(grain_diameter, porosity):
+    """Intrinsic permeability ``Kp = D^2 Nw^3 / (150 (1 - Nw)^2)`` [m^2] (section 4)."""
+    return grain_diameter**2 * porosity**3 / (150.0 * (1.0 - porosity) ** 2)
+
+
+def fill_at(medium: Medium, position) -> jnp.ndarray:
+    """Bilinear interpolation of the fill at ``position`` ``[n, 2]``; 0 off the grid."""
+    g = (position - medium.origin) / medium.spacing
+    nx, nz = medium.fill.shape
+    i0 = jnp.floor(g).astype(jnp.int32)
+    t = g - i0
+    # The grid's outer ring is zero (it extends 2h beyond the last porous particle),
+    # so clamping the cell index reads zero for any point off the grid.
+    ix = jnp.clip(i0[:, 0], 0, nx - 2)
+    iz = jnp.clip(i0[:, 1], 0, nz - 2)
+    off = jnp.any((i0 < 0) | (i0 > jnp.array([nx - 2, nz - 2])), axis=1)
+    tx, tz = t[:, 0], t[:, 1]
+    f = medium.fill
+    value = (
+        (1 - tx) * (1 - tz) * f[ix, iz]
+        + tx * (1 - tz) * f[ix + 1, iz]
+        + (1 - tx) * tz * f[ix, iz + 1]
+        + tx * tz * f[ix + 1, iz + 1]
+    )
+    return jnp.where(off, 0.0, value)
+
+
+def apparent_porosity(fill, porosity) -> jnp.ndarray:
+    """``Nw_i = 1 - (1 - Nw) f_i`` clipped to ``[Nw, 1]`` (section 3)."""
+    return jnp.clip(1.0 - (1.0 - porosity) * fill, porosity, 1.0)
+
+
+def lattice_factors(medium: Medium, local_porosity, h, dp):
+    """``(lattice_sum, gradient_factor, laplacian_factor)`` ``[n]`` at ``kappa = h sqrt(Nw_i) / dp``."""
+    kappa = h * jnp.sqrt(local_porosity) / dp
+
+    def at(table):
+        return jnp.interp(kappa, medium.kappa, table)
+
+    return at(medium.lattice_sum), at(medium.gradient_factor), at(medium.laplacian_factor)
+
+
+def local_medium(
+    medium: Medium | None, position, params, periodic: tuple[float, float] | None = None, fluid=None
+) -> Local:
+    """Porosity, apparent density and lattice normalisations of every particle at ``position``.
+
+    ``periodic = (x0, L)``: x is periodic with period L from x0 (positions are
+    wrapped into the period before the fill is read). ``fluid`` ``[n]`` bool:
+    the other particles (the solid boundary, which always sits on the
+    clear-water lattice, see ``scene.build.porous_container``) count as clear, Nw = 1.
+    """
+    n = position.shape[0]
+    ones = jnp.ones(n, position.dtype)
+    if medium is None:
+        return Local(
+            ones,
+            params.density * ones,
+            params.lattice_sum * ones,
+            params.gradient_factor * ones,
+            params.laplacian_factor * ones,
+        )
+    if periodic is not None:
+        x0, length = periodic
+        position = position.at[:, 0].set(x0 + jnp.mod(position[:, 0] - x0, length))
+    nw = apparent_porosity(fill_at(medium, position), params.porosity)
+    if fluid is not None:
+        nw = jnp.where(fluid, nw, 1.0)
+    lsum, grad, lap = lattice_factors(medium, nw, params.h, params.dp)
+    return Local(nw, params.density * nw, lsum, grad, lap)
+
+
+CLOSEST_DP = 0.8
+"""Closest approach of two particles the initial relaxation allows, in dp."""
+
+RELAX_ITERATIONS = 300
+"""Iterations of the initial relaxation at porous interfaces (:func:`relax_interfaces`)."""
+
+
+def relax_interfaces(
+    position, movable, interior, medium: Medium, params, spec, fluid, iterations: int = RELAX_ITERATIONS
+):
+    """Initial positions ``[n, 2]`` with the lattice mismatch at the medium's surface relaxed away.
+
+    Clear water and the medium sit on two lattices (spacing dp and dp/sqrt(Nw))
+    that cannot continue each other along an arbitrary boundary: as built, the
+    particles beside it see a kernel sum up to 25 % short of what their
+    porosity asks for (gaps of up to half a spacing), which the free-surface
+    test (section 6) reads as surface, giving them P = 0 inside the water.
+    Before the run, the ``movable`` particles (``[n]`` bool: fluid near the
+    regions' outlines) are moved to minimise ``sum (ratio_i - 1)^2`` over the
+    ``interior`` particles (``[n]`` bool: fluid whose support lies inside the
+    water), ratio the volume-weighted free-surface ratio
+    (:func:`~isph_jax.physics.free_surface.porous_surface_ratio`), plus a
+    penalty on pairs closer than :data:`CLOSEST_DP` dp, by Adam steps of
+    0.02 dp. Measured on the porous still-water tank at dp = 0.01 m: the
+    smallest ratio of an interior particle is 0.74 as built; after 300
+    iterations every interior ratio lies in [0.978, 1.030] (standard deviation
+    0.0035). The remaining misfit sits beside the block's faces, where the
+    particle count of the two lattices does not match and no smooth move fixes it.
+    Wall particles never move; the neighbour lists are rebuilt every 25 iterations.
+    """
+    import optax
+
+    from .. import neighbours
+    from ..pairs import pair_geometry
+    from .free_surface import porous_surface_ratio
+
+    movable = jnp.asarray(movable)[:, None]
+    interior = jnp.asarray(interior)
+    fluid = jnp.asarray(fluid)
+    periodic = None if spec.periodic_length is None else (spec.origin[0], spec.periodic_length)
+
+    def energy(r, idx):
+        local = local_medium(medium, r, params, periodic, fluid)
+        pairs = pair_geometry(r, idx, params.h, spec.periodic_length)
+        ratio = porous_surface_ratio(pairs, params.mass / local.density, local.lattice_sum)
+        # The ratio alone lets two particles merge while the sum around them stays
+        # right: pairs closer than CLOSEST_DP dp are pushed apart.
+        other = (idx < r.shape[0]) & (idx != jnp.arange(r.shape[0])[:, None])
+        d2 = jnp.where(other, pairs.r2, 1.0)
+        close = jnp.clip(1.0 - jnp.sqrt(d2) / (CLOSEST_DP * params.dp), 0.0, None)
+        return jnp.sum(jnp.where(interior, (ratio - 1.0) ** 2, 0.0)) + jnp.sum(jnp.where(other, close**2, 0.0))
+
+    grad = jax.jit(jax.grad(energy))
+    opt = optax.adam(0.02 * params.dp)
+    r = jnp.asarray(position)
+    state = opt.init(r)
+    idx = None
+    for it in range(iterations):
+        if it % 25 == 0:
+            idx, overflow, _ = neighbours.update(r, spec)
+            while bool(overflow):
+                spec = neighbours.grow(spec)
+                idx, overflow, _ = neighbours.update(r, spec)
+        g = jnp.where(movable, grad(r, idx), 0.0)
+        update, state = opt.update(g, state)
+        r = r + update
+    return r
+
+
+def straddles_surface(local_porosity, idx, tol: float = 1e-3) -> jnp.ndarray:
+    """``[n]`` bool: particles with a neighbour whose porosity differs from their own by more than ``tol``."""
+    from ..pairs import gather
+
+    valid = idx < local_porosity.shape[0]
+    differs = jnp.abs(gather(local_porosity, idx) - local_porosity[:, None]) > tol
+    return jnp.any(valid & differs, axis=1)
+
+
+# ---------------------------------------------------------------------------
+# Host side: computed once per scene (numpy).
+
+
+def kernel_sums(points: np.ndarray, sources: np.ndarray, h: float) -> np.ndarray:
+    """``sum_j W(|points_i - sources_j|)`` ``[len(points)]`` [1/m^2], exactly (host, chunked)."""
+    from scipy.spatial import cKDTree
+
+    from ..kernels import SUPPORT
+
+    tree = cKDTree(sources)
+    out = np.zeros(len(points))
+    chunk = 400_000
+    for start in range(0, len(points), chunk):
+        part = points[start : start + chunk]
+        pairs = cKDTree(part).sparse_distance_matrix(tree, SUPPORT * h, output_type="coo_matrix")
+        q = pairs.data / h
+        w = (7.0 / (4.0 * math.pi * h * h)) * (1.0 - 0.5 * q) ** 4 * (2.0 * q + 1.0)
+        out[start : start + chunk] = np.bincount(pairs.row, weights=w, minlength=len(part))
+    return out
+
+
+def fill_grid(markers: np.ndarray, h: float, dp: float, interior_sum: float):
+    """``(origin [2], spacing, fill [gx, gz])`` of the porous particles ``markers`` ``[m, 2]``.
+
+    The grid (spacing :data:`GRID_SPACING_DP` dp) covers the markers plus
+    ``2h`` and one spare node on every side, so its outer ring is exactly zero.
+    ``fill = rho_p_i / rho_p`` is the exact kernel sum over the markers
+    divided by ``interior_sum``, the same sum at a site deep inside a uniformly
+    filled region of the markers' lattice.
+    """
+    from ..kernels import SUPPORT
+
+    spacing = GRID_SPACING_DP * dp
+    lo = markers.min(axis=0) - SUPPORT * h - spacing
+    hi = markers.max(axis=0) + SUPPORT * h + spacing
+    shape = tuple(math.ceil((b - a) / spacing) + 1 for a, b in zip(lo, hi, strict=True))
+    X, Z = np.meshgrid(lo[0] + spacing * np.arange(shape[0]), lo[1] + spacing * np.arange(shape[1]), indexing="ij")
+    nodes = np.stack([X.ravel(), Z.ravel()], axis=1)
+    return lo, spacing, (kernel_sums(nodes, markers, h) / interior_sum).reshape(shape)
+
+
+def factor_tables(kappa_lo: float, kappa_hi: float, arrangement: str, correction: bool):
+    """``(kappa, lattice_sum, gradient_factor, laplacian_factor)`` tables over ``[kappa_lo, kappa_hi]``."""
+    from ..kernels import lattice_gradient_factor, lattice_kernel_sum, lattice_laplacian_factor
+
+    kappa = np.linspace(kappa_lo, kappa_hi, TABLE_POINTS)
+    lsum = np.array([lattice_kernel_sum(1.0 / k, arrangement) for k in kappa])
+    if correction:
+        grad = np.array([lattice_gradient_factor(1.0 / k, arrangement) for k in kappa])
+        lap = np.array([lattice_laplacian_factor(1.0 / k, arrangement) for k in kappa])
+    else:
+        grad = lap = np.ones_like(kappa)
+    return kappa, lsum, grad, lap
+
+
+class HostMedium:
+    """The medium's porosity for measurements on frames (gauges, profiles): numpy in and out.
+
+    The same fill and lattice tables as :func:`local_medium`, for a medium of
+    porosity ``porosity`` at smoothing length ``h`` and spacing ``dp``.
+    """
+
+    def __init__(self, medium: Medium, porosity: float, h: float, dp: float):
+        self.medium = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), medium)
+        self.nw, self.h, self.dp = float(porosity), float(h), float(dp)
+
+    def porosity(self, points) -> np.ndarray:
+        fill = fill_at(self.medium, jnp.asarray(points, jnp.float64))
+        return np.asarray(apparent_porosity(fill, self.nw))
+
+    def lattice_sum(self, local_porosity) -> np.ndarray:
+        kappa = self.h * np.sqrt(local_porosity) / self.dp
+        return np.interp(kappa, np.asarray(self.medium.kappa), np.asarray(self.medium.lattice_sum))

@@ -1,0 +1,283 @@
+"""Porous media: apparent porosity, Ergun drag, porosity-aware free surface, porous scenes.
+
+References: PHYSICS.md sections 3, 4 and 6 and the closed forms written out
+in each test (Kozeny-Carman, the terminal velocity of a uniform medium).
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import isph_jax as isph
+from isph_jax import neighbours
+from isph_jax.pairs import pair_geometry
+from isph_jax.physics import porosity as po
+from isph_jax.physics.free_surface import porous_surface_ratio
+from isph_jax.physics.resistance import FORCHHEIMER, ergun_coefficients, implicit_drag
+from isph_jax.simulate import prepare
+from isph_jax.state import Kind
+
+NU, NW, G = 1.0e-6, 0.49, 9.81
+KP_STUDY = (1.21e-10, 3.02e-7, 1.21e-4)  # both ends of the study's series and one between
+
+
+@pytest.fixture(scope="module")
+def tank():
+    """The porous still-water tank as prepared for a run (dp = 0.01 m, block x in [0.2, 0.4] m)."""
+    return prepare(isph.load_scene("porous-still-water"))
+
+
+def _porosity_at(sim, points):
+    loc = po.local_medium(sim.particles.medium, jnp.asarray(points), sim.params)
+    return np.asarray(loc.porosity)
+
+
+def test_kozeny_carman_of_the_liu_dam():
+    # D50 = 15.9 mm, n = 0.49: Kp = 0.0159^2 0.49^3 / (150 0.51^2) = 2.528e-4 * 0.117649 / 39.015 = 7.62e-7 m^2
+    assert float(po.kozeny_carman(0.0159, 0.49)) == pytest.approx(7.624e-7, rel=1e-3)
+    scene = isph.load_scene("porous-dam-break")
+    assert isph.scene.schema.permeability_of(scene) == pytest.approx(7.624e-7, rel=1e-3)
+
+
+def test_porosity_is_one_in_clear_water_nw_in_the_medium_and_monotone_between(tank):
+    h = float(tank.params.h)
+    x = np.linspace(0.0, 0.3, 601)  # from the left wall to the block's centre, at mid-depth
+    nw = _porosity_at(tank, np.stack([x, np.full_like(x, 0.15)], axis=1))
+    # The porous particles nearest the face sit up to one lattice column inside it.
+    face = tank.layout.porous.particles[:, 0].min()
+    assert np.all(nw[x < face - 2.0 * h - 1e-9] == 1.0)
+    # Deep inside: Nw up to the ripple of the porous particles' kernel sum between
+    # lattice sites (the fill reads 1 on a site and 0.98 between sites at h = 1.2 s).
+    assert np.allclose(nw[x > face + 2.0 * h], NW, atol=0.02 * (1.0 - NW))
+    f = (1.0 - nw) / (1.0 - NW)
+    start, end = np.argmax(f > 0.05), np.argmax(f > 0.95)
+    assert np.all(np.diff(nw[start : end + 1]) < 0.0)  # monotone through the transition
+    assert 1.0 * h < x[end] - x[start] < 3.0 * h  # about 2h thick
+
+
+def test_interpolated_fill_matches_the_direct_sum_over_porous_particles(tank):
+    region, h = tank.layout.porous, float(tank.params.h)
+    rng = np.random.default_rng(1)
+    pts = np.stack([rng.uniform(0.1, 0.5, 2000), rng.uniform(-0.02, 0.45, 2000)], axis=1)
+    interpolated = np.asarray(po.fill_at(tank.particles.medium, jnp.asarray(pts)))
+    # rho_p: the sum at a porous particle deep inside the block.
+    deep = region.particles[[np.argmin(np.sum((region.particles - [0.3, 0.15]) ** 2, axis=1))]]
+    exact = po.kernel_sums(pts, region.particles, h) / po.kernel_sums(deep, region.particles, h)[0]
+    # Bilinear on a dp/4 grid of a field that varies over 2h = 3.4 dp and ripples
+    # on the porous lattice (1.43 dp): measured 4.6e-3 at worst, 2.4e-3 in porosity.
+    assert np.max(np.abs(interpolated - exact)) < 5e-3
+    assert np.sqrt(np.mean((interpolated - exact) ** 2)) < 1e-3
+
+
+def test_boundary_particles_count_as_clear(tank):
+    nw = np.asarray(
+        po.local_medium(tank.particles.medium, tank.state.position, tank.params, None, tank.particles.fluid).porosity
+    )
+    assert np.all(nw[tank.layout.kind != Kind.FLUID] == 1.0)
+
+
+def _terminal(kp, nw=NW, g=G):
+    """Positive root of beta u^2 + alpha u - g = 0 by numpy.roots (independent of the package)."""
+    alpha, beta = NU / (kp * nw), FORCHHEIMER / (math.sqrt(kp) * nw**2)
+    return max(np.roots([beta, alpha, -g]).real)
+
+
+@pytest.mark.parametrize("kp", [1.21e-10, 1.0e-10, 3.02e-7, 1.21e-4])
+def test_implicit_drag_is_stable_and_converges_to_the_terminal_velocity(kp):
+    dt = 2.5e-4  # the study's time step: alpha dt = 5e3 at Kp = 1e-10, far past explicit stability (2)
+    nw = jnp.full(1, NW, jnp.float64)
+    alpha, beta = ergun_coefficients(nw, NW, kp, NU, "local")
+    u = jnp.zeros((1, 2))
+    speeds = []
+    for _ in range(4000):
+        v = u + dt * jnp.array([[G, 0.0]])
+        u = implicit_drag(v, dt, alpha, beta)
+        assert float(jnp.linalg.norm(u)) <= float(jnp.linalg.norm(v)) + 1e-15  # it only ever slows down
+        speeds.append(float(u[0, 0]))
+    assert np.all(np.diff(speeds) >= -1e-15)  # no overshoot from rest
+    assert speeds[-1] == pytest.approx(_terminal(kp), rel=1e-9)
+
+
+def test_drag_acts_only_in_the_medium_and_the_indicator_fades_it():
+    nw = jnp.array([1.0, 0.9, NW])
+    a_loc, _ = ergun_coefficients(nw, NW, 1e-6, NU, "local")
+    a_ind, b_ind = ergun_coefficients(nw, NW, 1e-6, NU, "indicator")
+    assert float(a_loc[0]) == 0.0 and float(a_ind[0]) == 0.0 and float(b_ind[0]) == 0.0
+    assert float(a_loc[1]) == pytest.approx(NU / (1e-6 * 0.9))
+    assert float(a_ind[1]) == pytest.approx(NU / (1e-6 * 0.9) * 0.1 / 0.51)
+    assert float(a_ind[2]) == pytest.approx(float(a_loc[2]))
+
+
+def test_drag_is_differentiable_in_log_permeability():
+    def speed(log_kp):
+        nw = jnp.full(1, NW)
+        alpha, beta = ergun_coefficients(nw, NW, jnp.exp(log_kp), NU, "local")
+        return implicit_drag(jnp.array([[1.0, 0.0]]), 2.5e-4, alpha, beta)[0, 0]
+
+    x = math.log(3.02e-7)
+    grad = float(jax.grad(speed)(x))
+    fd = (float(speed(x + 1e-6)) - float(speed(x - 1e-6))) / 2e-6
+    assert grad == pytest.approx(fd, rel=1e-6)
+
+
+def test_free_surface_of_a_saturated_block(tank):
+    """Section 6: no particle inside the wet block is flagged; its top surface is; the classical test flags all."""
+    sim = tank
+    r, p = sim.state.position, sim.params
+    idx, _, _ = neighbours.update(r, sim.config.neighbours)
+    loc = po.local_medium(sim.particles.medium, r, p, None, sim.particles.fluid)
+    pairs = pair_geometry(r, idx, p.h, None)
+    ratio = np.asarray(porous_surface_ratio(pairs, p.mass / loc.density, loc.lattice_sum))
+    R = np.asarray(r)
+    h, h0, theta = float(p.h), sim.scene.geometry.water_depth, sim.scene.numerics.theta
+    fluid = sim.layout.kind == Kind.FLUID
+    block = fluid & (R[:, 0] > 0.2 + 2 * h) & (R[:, 0] < 0.4 - 2 * h)
+    interior = block & (R[:, 1] < h0 - 2 * h)
+    top = block & (R[:, 1] > R[block, 1].max() - 0.5 * sim.layout.porous.spacing)
+    assert interior.sum() > 50 and top.sum() >= 5
+    assert np.all(ratio[interior] >= theta)
+    assert np.all(ratio[top] < theta)
+    classical = float(p.mass) * np.asarray(jnp.sum(pairs.w, axis=1)) / (float(p.density) * float(p.lattice_sum))
+    assert np.all(classical[interior] < theta)  # sum m W / rho_w reads about Nw there
+
+
+@pytest.mark.parametrize("kp", KP_STUDY)
+def test_porous_channel_reaches_the_terminal_velocity(kp):
+    """Section 10: periodic flow driven by g = 9.81 m/s^2 through Nw = 0.49, mean intrinsic velocity within 2 %."""
+    scene = isph.load_scene("porous-channel", {"permeability": kp, "t_end": 0.1, "output_interval": 0.05})
+    result = isph.run(scene)
+    assert result.summary["status"] == "ok"
+    assert result.summary["max_ppe_residual"] <= scene.numerics.ppe_max_residual
+    frame = result.frames[-1]
+    fluid = frame.kind == Kind.FLUID
+    z = frame.position[fluid, 1]
+    height = scene.geometry.channel_height
+    # The middle half: the walls (no slip, and a porosity between Nw and 1 within about h of
+    # them, see scene.build.porous_container) slow the water next to them.
+    middle = (z > 0.25 * height) & (z < 0.75 * height)
+    u = frame.velocity[fluid][middle, 0]
+    assert u.mean() == pytest.approx(_terminal(kp), rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def porous_still_water():
+    scene = isph.load_scene("porous-still-water")
+    return scene, isph.run(scene)
+
+
+def _rms_inside_outside(frame, h0, x0, x1):
+    fluid = frame.kind == Kind.FLUID
+    x, z = frame.position[fluid, 0], frame.position[fluid, 1]
+    err = (frame.pressure[fluid] - 1000.0 * G * (h0 - z)) / (1000.0 * G * h0)
+    deep = z < h0 - 0.05  # below the surface rows, whose Dirichlet P = 0 sits half a row low
+    inside = (x > x0) & (x < x1)
+    return np.sqrt(np.mean(err[inside & deep] ** 2)), np.sqrt(np.mean(err[~inside & deep] ** 2))
+
+
+def test_porous_still_water_runs_clean(porous_still_water):
+    scene, result = porous_still_water
+    assert result.summary["status"] == "ok"
+    assert result.summary["max_ppe_residual"] <= scene.numerics.ppe_max_residual
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the water beside the block's faces does not come to rest: the two particle lattices "
+    "(dp and dp/sqrt(Nw)) meet there and keep exchanging particles; measured after 1 s at dp = 0.01 m: "
+    "pressure RMS 6.6 % of rho g h0 inside the block and 4.6 % outside, RMS speed 0.064 m/s",
+)
+def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porous_still_water):
+    """Section 10: P = rho_w g (h0 - z) within 2 % RMS inside and outside the block after 1 s."""
+    scene, result = porous_still_water
+    g = scene.geometry
+    rms_in, rms_out = _rms_inside_outside(
+        result.frames[-1], g.water_depth, g.block_start, g.block_start + g.block_width
+    )
+    assert rms_in < 0.02 and rms_out < 0.02
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="same cause as the pressure: the water beside the block keeps moving; measured after 1 s at "
+    "dp = 0.01 m: the water line at x = 0.08, 0.3 (in the block), 0.52 m moved by -3.1, -0.5, -16 mm",
+)
+def test_porous_still_water_level_does_not_drift(porous_still_water):
+    """The water line read by gauges (porosity-aware fill) inside and outside the block stays within dp / 4."""
+    from isph_jax.kernels import lattice_kernel_sum
+    from isph_jax.runup import gauge_elevations
+    from isph_jax.simulate import host_medium
+
+    scene, result = porous_still_water
+    sim = prepare(scene)
+    medium = host_medium(scene, sim.particles.medium)
+    dp, h = scene.numerics.dp, float(sim.params.h)
+    lsum = lattice_kernel_sum(dp / h, scene.numerics.lattice)
+    xs = [0.08, 0.3, 0.52]  # clear water left, the block's middle, clear water right
+
+    def levels(frame):
+        fluid = frame.kind == Kind.FLUID
+        return gauge_elevations(frame.position, xs, lambda _: 0.0, dp, h, lsum, 0.0, 1.0, fluid, medium)
+
+    first, last = levels(result.frames[0]), levels(result.frames[-1])
+    assert np.allclose(first, scene.geometry.water_depth, atol=0.1 * dp)  # the gauges read the level at rest
+    assert np.allclose(last, first, atol=0.25 * dp), (first, last)
+
+
+@pytest.mark.parametrize(
+    ("source", "overrides", "expected"),
+    [
+        (
+            "steep-porous-beach",
+            {"permeability": 1e-13},
+            "porous.permeability = 1e-13 is outside in [1e-12, 0.01] [m^2]",
+        ),
+        (
+            "porous-dam-break",
+            {"permeability": 1e-6},
+            "porous.permeability = 1e-06 and porous.grain_diameter = 0.0159: give exactly one of them (the other 0)",
+        ),
+        (
+            "porous-channel",
+            {"permeability": 0.0, "grain_diameter": 2.0},
+            # 2^2 0.49^3 / (150 0.51^2) = 0.470596 / 39.015 = 0.0120619
+            "porous.grain_diameter = 2.0 gives Kp = 0.0120619 m^2 (Kozeny-Carman) and is outside in [1e-12, 0.01]",
+        ),
+        ("porous-still-water", {"porosity": 1.0}, "porous.porosity = 1.0: "),
+        (
+            "porous-still-water",
+            {"block_start": 0.5},
+            "geometry.block_start + geometry.block_width = 0.7 m is beyond geometry.tank_length = 0.6",
+        ),
+        ("still-water", {"porosity": 0.4}, "unknown key 'porosity'"),
+    ],
+)
+def test_porous_scene_errors_name_field_value_and_range(source, overrides, expected):
+    with pytest.raises(isph.SceneError) as err:
+        isph.load_scene(source, overrides)
+    assert expected in str(err.value)
+
+
+def test_porous_layers_and_beaches_are_built_as_the_study_describes():
+    for name, lb in (("steep-porous-layer", 0.30), ("steep-porous-layer", 1.00), ("steep-porous-beach", None)):
+        over = {"dp": 0.02} | ({"layer_offset": lb} if lb else {})
+        scene = isph.load_scene(name, over)
+        layout = isph.scene.build.build_layout(scene)
+        (poly,) = layout.porous.polygons
+        # The top of the medium is the 1:2.08 beach face from the toe at x = 2.07 m.
+        assert poly[0].tolist() == [2.07, 0.0]
+        assert poly[1][1] == pytest.approx((poly[1][0] - 2.07) / 2.08)
+        if lb is not None and 2.07 + lb < poly[1][0]:
+            # A parallelogram: the solid slope's toe Lb behind, thickness Lb sin(phi) normal to the slope.
+            assert poly[3].tolist() == [pytest.approx(2.07 + lb), 0.0]
+            phi = math.atan(1 / 2.08)
+            normal = np.array([-math.sin(phi), math.cos(phi)])
+            assert (poly[0] - poly[3]) @ normal == pytest.approx(lb * math.sin(phi))
+        else:
+            assert len(poly) == 3  # the whole beach triangle
+        fluid = layout.kind == Kind.FLUID
+        inside = isph.scene.build.inside_polygon(layout.position, poly) & fluid
+        # The water in the medium sits on the dp / sqrt(Nw) lattice: half the particles per area.
+        assert inside.sum() > 0 and np.all(layout.position[inside, 1] < scene.geometry.still_depth)

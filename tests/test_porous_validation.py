@@ -1,0 +1,57 @@
+"""Long porous validations (``pytest -m slow``): the Liu et al. (1999) porous dam break, and the
+steep permeable beach at both ends of the study's permeabilities with the largest wave.
+
+Each takes minutes to tens of minutes on two CPU cores; ``benchmarks/porous_dam_break.py``
+runs the dam break standalone and writes the per-time errors to ``benchmarks/results``.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import isph_jax as isph
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+pytestmark = pytest.mark.slow
+
+
+def test_porous_dam_break_free_surface_against_liu_1999(tmp_path):
+    import porous_dam_break as bench
+
+    if not bench.DATA.exists():
+        pytest.skip(f"validation data not found at {bench.DATA}")
+    scene = isph.load_scene("porous-dam-break", {"dp": 0.005})
+    summary = isph.run(scene, out=tmp_path, keep_frames=False).summary
+    assert summary["status"] == "ok"
+    assert summary["max_ppe_residual"] <= scene.numerics.ppe_max_residual
+    rows = {r["time_s"]: r for r in bench.compare(tmp_path)}
+    for t, r in sorted(rows.items()):
+        print(
+            f"t = {t:.1f} s: RMS {r['rms_m']:.4f} m ({r['rms_over_column']:.3f} of the column), max {r['max_m']:.4f} m"
+        )
+    # What the experiment shows and the model must too: the reservoir drains through
+    # the dam (its level falls at every measured time) and the water that passed
+    # raises the downstream layer above its initial 0.022 m.
+    times = sorted(t for t in rows if 0.4 <= t <= 2.0)
+    upstream = [
+        np.mean([y for x, y in zip(rows[t]["x"], rows[t]["simulated"], strict=True) if x < 0.25]) for t in times
+    ]
+    assert np.all(np.diff(upstream) < 0), upstream
+    downstream = [y for x, y in zip(rows[2.0]["x"], rows[2.0]["simulated"], strict=True) if x > 0.65]
+    assert np.mean(downstream) > scene.geometry.downstream_depth + 0.002
+
+
+@pytest.mark.parametrize("permeability", [1.21e-10, 1.21e-4])
+def test_steep_porous_beach_at_the_permeability_extremes_runs_clean(permeability):
+    """H/h0 = 0.25 on the 1:2.08 permeable beach: no NaN, a converged PPE at every step, a runup."""
+    scene = isph.load_scene(
+        "steep-porous-beach", {"dp": 0.02, "height_ratio": 0.25, "permeability": permeability, "t_end": 4.5}
+    )
+    summary = isph.run(scene, keep_frames=False).summary
+    assert summary["status"] == "ok"
+    assert summary["max_ppe_residual"] <= scene.numerics.ppe_max_residual
+    assert summary["runup_over_h0"] is not None and np.isfinite(summary["runup_over_h0"])
+    assert 0.0 < summary["runup_ratio"] < 1.5
