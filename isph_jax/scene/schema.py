@@ -1009,11 +1009,10 @@ def _porous_fields(permeability: float, grain_diameter: float = 0.0, flume: bool
 
 def permeability_of(scene: Scene) -> float:
     """The scene's intrinsic permeability Kp [m^2] (given, or from the grain diameter)."""
+    from ..physics.porosity import kozeny_carman
+
     p = scene.porous
-    if p.permeability > 0:
-        return p.permeability
-    nw = p.porosity
-    return p.grain_diameter**2 * nw**3 / (150.0 * (1.0 - nw) ** 2)
+    return p.permeability if p.permeability > 0 else float(kozeny_carman(p.grain_diameter, p.porosity))
 
 
 def _porous_checks(scene: Scene) -> Iterator[str]:
