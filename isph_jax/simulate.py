@@ -99,6 +99,7 @@ def params_from_scene(scene: Scene) -> Params:
 
     wave_height, still_depth = wave_of(scene)
     porous = bool(scene.porous)
+    spacing_over_h = dp / h if porous else 1.0 / nu.h_over_dp
     return Params(
         gravity=a(ph.gravity),
         density=a(ph.density),
@@ -109,9 +110,9 @@ def params_from_scene(scene: Scene) -> Params:
         mass=a(ph.density * dp**2),
         # Clear-water lattice (spacing dp); inside a porous medium the step takes
         # them per particle from the medium's tables.
-        lattice_sum=a(lattice_kernel_sum(dp / h, nu.lattice)),
-        gradient_factor=a(lattice_gradient_factor(dp / h, nu.lattice) if nu.lattice_correction else 1.0),
-        laplacian_factor=a(lattice_laplacian_factor(dp / h, nu.lattice) if nu.lattice_correction else 1.0),
+        lattice_sum=a(lattice_kernel_sum(spacing_over_h, nu.lattice)),
+        gradient_factor=a(lattice_gradient_factor(spacing_over_h, nu.lattice) if nu.lattice_correction else 1.0),
+        laplacian_factor=a(lattice_laplacian_factor(spacing_over_h, nu.lattice) if nu.lattice_correction else 1.0),
         gamma=a(nu.gamma),
         theta=a(nu.theta),
         cfl=a(nu.cfl),

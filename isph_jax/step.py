@@ -182,11 +182,14 @@ def pressure_system(
     # summation density is no measure of compression: walls use the divergence part only.
     gamma = jnp.where(fluid, params.gamma, 1.0)
     truncated = jnp.any(gather(surface & fluid, idx), axis=1) | surface
-    # Dividing the Laplacian by its lattice factor l_i is multiplying the source by l_i,
-    # which keeps the operator symmetric when l_i varies from particle to particle.
-    source = ppe_source(div, rho_star, rho, dt, gamma, truncated) * local.laplacian_factor
-    water = params.density if config.porous is not None else None
-    coeff = laplacian_coefficients(pairs, rho, mass, h, water)
+    source = ppe_source(div, rho_star, rho, dt, gamma, truncated)
+    if config.porous is None:
+        coeff = laplacian_coefficients(pairs, rho, mass, h) / params.laplacian_factor
+    else:
+        # Dividing the Laplacian by its lattice factor l_i is multiplying the source by l_i,
+        # which keeps the operator symmetric where l_i varies from particle to particle.
+        coeff = laplacian_coefficients(pairs, rho, mass, h, params.density)
+        source = source * local.laplacian_factor
     # A dummy neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
     g_eff = gather(params.gravity - body_accel, idx)
     offset = jnp.where(gather(dummy, idx), params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)
