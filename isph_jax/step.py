@@ -255,8 +255,9 @@ def corrector(
             system.pairs, p, rho, params.mass, params.density, particles.dummy, system.offset
         )
     a_p = a_p / local.gradient_factor[:, None]
+    inertia = None if interface is None else params.density
     a_s, ok = renormalised_pressure_acceleration(
-        system.pairs, p, rho, params.mass, particles.dummy, system.offset, params.density
+        system.pairs, p, rho, params.mass, particles.dummy, system.offset, inertia
     )
     renormalised = system.surface if interface is None else system.surface | interface
     a_p = jnp.where((renormalised & ok)[:, None], a_s, a_p)
