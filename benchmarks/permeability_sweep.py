@@ -73,6 +73,7 @@ def run_point(kind: str, value: float, kp: float | None, dp: float, solid_rs: fl
         "H_over_h0": scene.wave.height_ratio,
         "layer_offset": scene.geometry.get("layer_offset"),
         "permeability": kp,
+        "drag_weight": scene.porous.get("drag_weight"),
         "dp": dp,
         "status": status,
         "runup_over_h0": s.get("runup_over_h0"),
@@ -123,9 +124,12 @@ def _plot(points: list[dict]) -> None:
     fig.savefig(RESULTS / "permeability_sweep.png", dpi=120)
 
 
-def monotone(points: list[dict], series: str) -> bool | None:
-    """Whether R/h0 of ``series`` falls (weakly) as Kp grows; None with fewer than two points."""
-    pts = sorted((p for p in points if p["series"] == series and p["runup_over_h0"]), key=lambda p: p["permeability"])
+def monotone(points: list[dict], series: str, weight: str) -> bool | None:
+    """Whether R/h0 of ``series`` (drag weighting ``weight``) falls (weakly) as Kp grows; None below two points."""
+    pts = sorted(
+        (p for p in points if p["series"] == series and p.get("drag_weight", "local") == weight and p["runup_over_h0"]),
+        key=lambda p: p["permeability"],
+    )
     r = np.array([p["runup_over_h0"] for p in pts])
     return None if len(r) < 2 else bool(np.all(np.diff(r) <= 0))
 
@@ -142,8 +146,16 @@ def main(argv=None) -> int:
     path = RESULTS / "permeability_sweep.json"
     points = json.loads(path.read_text()) if args.resume and path.exists() else []
 
+    weight = isph_jax.load_scene("steep-porous-beach").porous.drag_weight
+
     def done(series_name, kp):
-        return any(p["series"] == series_name and p["permeability"] == kp and p["dp"] == args.dp for p in points)
+        return any(
+            p["series"] == series_name
+            and p["permeability"] == kp
+            and p["dp"] == args.dp
+            and p.get("drag_weight", "local") == weight
+            for p in points
+        )
 
     solid: dict[float, float | None] = {}
     for kind, value in series:
@@ -169,7 +181,10 @@ def main(argv=None) -> int:
                 flush=True,
             )
     for kind, value in series:
-        print(f"{kind}:{value:g}: runup monotone (non-increasing) in Kp: {monotone(points, f'{kind}:{value:g}')}")
+        name = f"{kind}:{value:g}"
+        print(
+            f"{name} (drag_weight = {weight}): runup monotone (non-increasing) in Kp: {monotone(points, name, weight)}"
+        )
     _plot(points)
     return 0
 

@@ -187,7 +187,8 @@ def test_porous_still_water_runs_clean(porous_still_water):
     strict=True,
     reason="the water beside the block's faces does not come to rest: the two particle lattices "
     "(dp and dp/sqrt(Nw)) meet there and keep exchanging particles; measured after 1 s at dp = 0.01 m: "
-    "pressure RMS 6.6 % of rho g h0 inside the block and 4.6 % outside, RMS speed 0.064 m/s",
+    "pressure RMS 7.7 % of rho g h0 inside the block and 9.1 % outside, RMS speed 0.149 m/s "
+    "(6.6 %, 4.6 %, 0.064 m/s with porous.drag_weight = local)",
 )
 def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porous_still_water):
     """Section 10: P = rho_w g (h0 - z) within 2 % RMS inside and outside the block after 1 s."""
@@ -202,7 +203,8 @@ def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porou
 @pytest.mark.xfail(
     strict=True,
     reason="same cause as the pressure: the water beside the block keeps moving; measured after 1 s at "
-    "dp = 0.01 m: the water line at x = 0.08, 0.3 (in the block), 0.52 m moved by -3.1, -0.5, -16 mm",
+    "dp = 0.01 m with porous.drag_weight = local: the water line at x = 0.08, 0.3 (in the block), 0.52 m "
+    "moved by -3.1, -0.5, -16 mm",
 )
 def test_porous_still_water_level_does_not_drift(porous_still_water):
     """The water line read by gauges (porosity-aware fill) inside and outside the block stays within dp / 4."""

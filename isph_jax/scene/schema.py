@@ -987,7 +987,7 @@ def _porous_fields(permeability: float, grain_diameter: float = 0.0, flume: bool
         Field(
             "drag_weight",
             "choice",
-            "local",
+            "indicator",
             "where the Ergun drag acts: local = with the local Nw_i wherever Nw_i < 1; "
             "indicator = also scaled by (1 - Nw_i)/(1 - Nw), fading through the surface layer",
             choices=("local", "indicator"),
