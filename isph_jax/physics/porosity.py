@@ -35,6 +35,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..kernels import SUPPORT, wendland_c2
+from ..pairs import gather
+
 GRID_SPACING_DP = 0.25
 """Spacing of the fill grid in particle spacings dp."""
 
@@ -198,27 +201,35 @@ def relax_interfaces(
         close = jnp.clip(1.0 - jnp.sqrt(d2) / (CLOSEST_DP * params.dp), 0.0, None)
         return jnp.sum(jnp.where(interior, (ratio - 1.0) ** 2, 0.0)) + jnp.sum(jnp.where(other, close**2, 0.0))
 
-    grad = jax.jit(jax.grad(energy))
     opt = optax.adam(0.02 * params.dp)
+
+    @jax.jit
+    def iterate(r, state, idx):
+        g = jnp.where(movable, jax.grad(energy)(r, idx), 0.0)
+        update, state = opt.update(g, state)
+        return r + update, state
+
+    updates: dict = {}
+
+    def listed(r, spec):
+        if spec not in updates:
+            updates[spec] = jax.jit(lambda x: neighbours.update(x, spec))
+        return updates[spec](r)
+
     r = jnp.asarray(position)
     state = opt.init(r)
-    idx = None
     for it in range(iterations):
         if it % 25 == 0:
-            idx, overflow, _ = neighbours.update(r, spec)
+            idx, overflow, _ = listed(r, spec)
             while bool(overflow):
                 spec = neighbours.grow(spec)
-                idx, overflow, _ = neighbours.update(r, spec)
-        g = jnp.where(movable, grad(r, idx), 0.0)
-        update, state = opt.update(g, state)
-        r = r + update
+                idx, overflow, _ = listed(r, spec)
+        r, state = iterate(r, state, idx)
     return r
 
 
 def straddles_surface(local_porosity, idx, tol: float = 1e-3) -> jnp.ndarray:
     """``[n]`` bool: particles with a neighbour whose porosity differs from their own by more than ``tol``."""
-    from ..pairs import gather
-
     valid = idx < local_porosity.shape[0]
     differs = jnp.abs(gather(local_porosity, idx) - local_porosity[:, None]) > tol
     return jnp.any(valid & differs, axis=1)
@@ -232,16 +243,13 @@ def kernel_sums(points: np.ndarray, sources: np.ndarray, h: float) -> np.ndarray
     """``sum_j W(|points_i - sources_j|)`` ``[len(points)]`` [1/m^2], exactly (host, chunked)."""
     from scipy.spatial import cKDTree
 
-    from ..kernels import SUPPORT
-
     tree = cKDTree(sources)
     out = np.zeros(len(points))
     chunk = 400_000
     for start in range(0, len(points), chunk):
         part = points[start : start + chunk]
         pairs = cKDTree(part).sparse_distance_matrix(tree, SUPPORT * h, output_type="coo_matrix")
-        q = pairs.data / h
-        w = (7.0 / (4.0 * math.pi * h * h)) * (1.0 - 0.5 * q) ** 4 * (2.0 * q + 1.0)
+        w = np.asarray(wendland_c2(jnp.asarray(pairs.data**2), h))
         out[start : start + chunk] = np.bincount(pairs.row, weights=w, minlength=len(part))
     return out
 
@@ -255,8 +263,6 @@ def fill_grid(markers: np.ndarray, h: float, dp: float, interior_sum: float):
     divided by ``interior_sum``, the same sum at a site deep inside a uniformly
     filled region of the markers' lattice.
     """
-    from ..kernels import SUPPORT
-
     spacing = GRID_SPACING_DP * dp
     lo = markers.min(axis=0) - SUPPORT * h - spacing
     hi = markers.max(axis=0) + SUPPORT * h + spacing
@@ -296,5 +302,5 @@ class HostMedium:
         return np.asarray(apparent_porosity(fill, self.nw))
 
     def lattice_sum(self, local_porosity) -> np.ndarray:
-        kappa = self.h * np.sqrt(local_porosity) / self.dp
-        return np.interp(kappa, np.asarray(self.medium.kappa), np.asarray(self.medium.lattice_sum))
+        nw = jnp.asarray(local_porosity, jnp.float64)
+        return np.asarray(lattice_factors(self.medium, nw, self.h, self.dp)[0])

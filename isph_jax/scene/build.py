@@ -429,10 +429,9 @@ def build_porous_channel(scene) -> Layout:
     height = g.channel_height
     fluid = lattice_fill(0.0, length - 1e-9 * s, 0.0, height, s, arrangement, coarse)
     fluid = fluid[(fluid[:, 1] > 0) & (fluid[:, 1] < height)]
-    # Clear-lattice walls with a whole number of columns in the period.
-    clear = fitted_spacing(dp, arrangement, height)
-    clear = (length / max(1, round(length / clear[0])), clear[1])
-    clear = (clear[0], dp * dp / clear[0])
+    # Clear-lattice walls with a whole number of columns in the period (particle area dp^2).
+    ax = length / max(1, round(length / lattice_spacing(dp, arrangement)[0]))
+    clear = (ax, dp * dp / ax)
     band = boundary_band(h, dp)
     pts = lattice_fill(0.0, length - 1e-9 * dp, -band, height + band, dp, arrangement, clear)
     z = pts[:, 1]
