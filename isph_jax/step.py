@@ -57,11 +57,16 @@ class StepConfig:
 
 
 class StepInfo(NamedTuple):
-    """Diagnostics of one step: failure bits, PPE true relative residual, natural next dt."""
+    """Diagnostics of one step: failure bits, PPE true relative residual, natural next dt.
+
+    neighbours: the ``[n, capacity]`` neighbour list the step used (built at
+    the positions the step started from), for measurements after the step.
+    """
 
     flags: jnp.ndarray
     residual: jnp.ndarray
     dt_next: jnp.ndarray
+    neighbours: jnp.ndarray
 
 
 def _max_norm(v, mask):
@@ -299,6 +304,6 @@ def make_step(config: StepConfig):
             dt=dt_next.astype(state.dt.dtype),
             step=state.step + 1,
         )
-        return new, StepInfo(flags, residual, dt_next)
+        return new, StepInfo(flags, residual, dt_next, idx)
 
     return step
