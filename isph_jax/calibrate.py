@@ -333,3 +333,141 @@ def local_exponents(kp: ArrayLike, r: ArrayLike) -> np.ndarray:
             f"kp must have distinct values for local exponents, got {float(kp[order][repeated[0]])!r} twice"
         )
     return np.diff(ln_r) / np.diff(ln_kp)
+
+
+class PermeabilityFit(NamedTuple):
+    """Result of :func:`invert_permeability`.
+
+    permeability: the fitted Kp [m^2]; runup: its simulated runup [m];
+    observed: the target [m]; iterations: simulations run; history:
+    ``(Kp, R, dR/dlnKp)`` of each; converged: ``|ln R - ln observed| <= rtol``
+    was reached; bracket: ``(Kp_lo, Kp_hi)`` between which the runup crosses the
+    target, or None if never bracketed.
+    """
+
+    permeability: float
+    runup: float
+    observed: float
+    iterations: int
+    history: list[tuple[float, float, float]]
+    converged: bool
+    bracket: tuple[float, float] | None
+
+
+def log_residual_root(
+    runup_and_slope,
+    target: float,
+    x0: float,
+    lo: float,
+    hi: float,
+    rtol: float,
+    xtol: float,
+    max_iterations: int,
+    max_step: float,
+):
+    """Safeguarded Newton for ``ln R(x) = ln target`` in ``x = ln Kp`` (host loop; Numerical Recipes' rtsafe).
+
+    ``runup_and_slope(x) -> (R, dR/dx)``. Newton steps on the log residual,
+    at most ``max_step`` long and inside ``[lo, hi]``, doubled for each
+    further step that stays on the same side, until the target is
+    bracketed; then a Newton step only where it stays inside the bracket and
+    at least halves it, a bisection otherwise. A simulated runup is only
+    piecewise smooth in Kp (threshold events, see :mod:`isph_jax.differentiable`),
+    so the derivative of the piece can disagree with the slope over a wider
+    step: the bracket keeps the search converging regardless. Stops at
+    ``|ln R - ln target| <= rtol`` or a bracket narrower than ``xtol``. Returns
+    ``(x, R, history, converged, bracket)``.
+    """
+    history: list[tuple[float, float, float]] = []
+    below = above = None  # (x, residual) with residual < 0 and > 0
+    x = x0
+    for _ in range(max_iterations):
+        r, slope = runup_and_slope(x)
+        if not r > 0:
+            raise ValueError(
+                f"the simulated runup at Kp = {np.exp(x):.3g} m^2 is {r:.3g} m: a log residual needs R > 0"
+            )
+        history.append((float(np.exp(x)), r, slope))
+        f = np.log(r) - target
+        if abs(f) <= rtol:
+            break
+        if f < 0:
+            below = (x, f)
+        else:
+            above = (x, f)
+        k = slope / r  # d ln R / d ln Kp
+        newton = x - f / k if k != 0 else None
+        if below is not None and above is not None:
+            a, b = sorted((below[0], above[0]))
+            if b - a <= xtol:
+                break
+            inside = newton is not None and a < newton < b and abs(newton - x) < 0.5 * (b - a)
+            x = newton if inside else 0.5 * (a + b)
+        else:
+            if newton is None:
+                break
+            # Still on one side: each further Newton step on the same side is doubled
+            # (an over-steep derivative of the piece would otherwise crawl).
+            same_side = 0
+            for _, r_k, _ in reversed(history):
+                if (np.log(r_k) - target > 0) != (f > 0):
+                    break
+                same_side += 1
+            length = np.clip((newton - x) * 2.0 ** (same_side - 1), -max_step, max_step)
+            step = float(np.clip(x + length, lo, hi))
+            if step == x:  # pinned at a bound of the permeability range
+                break
+            x = step
+    kp, r, _ = min(history, key=lambda h: abs(np.log(h[1]) - target))
+    bracket = None
+    if below is not None and above is not None:
+        bracket = tuple(sorted((float(np.exp(below[0])), float(np.exp(above[0])))))
+    return float(np.log(kp)), r, history, abs(np.log(r) - target) <= rtol, bracket
+
+
+def invert_permeability(
+    run,
+    controls,
+    observed_runup: float,
+    *,
+    log_permeability0: float | None = None,
+    rtol: float = 1e-3,
+    xtol: float = 1e-3,
+    max_iterations: int = 16,
+    max_step: float = 2.0,
+    smooth: bool = False,
+) -> PermeabilityFit:
+    """The permeability whose simulated runup is ``observed_runup``, by derivatives through the simulator.
+
+    ``run``: a :class:`~isph_jax.differentiable.FixedRun` of a porous scene;
+    ``controls``: its :class:`~isph_jax.differentiable.Controls` (the other
+    parameters stay fixed). Each iteration is one forward-mode pass
+    (:func:`~isph_jax.differentiable.local_exponent`) giving ``R`` and
+    ``d ln R / d ln Kp``, and a step of :func:`log_residual_root` (Newton on
+    the log residual, safeguarded by bisection once the target is bracketed),
+    kept inside the permeabilities a scene accepts. ``smooth``: match the
+    smooth runup instead. Every run is checked
+    (:func:`~isph_jax.differentiable.check`).
+    """
+    from .differentiable import check, local_exponent
+    from .scene.schema import PERMEABILITY_RANGE
+
+    if not (np.isfinite(observed_runup) and observed_runup > 0):
+        raise ValueError(f"observed_runup must be finite and > 0 m, got {observed_runup!r}")
+    if controls.log_permeability is None:
+        raise ValueError(f"{run.scene.name} has no porous medium: there is no permeability to fit")
+    lo, hi = float(np.log(PERMEABILITY_RANGE.lo)), float(np.log(PERMEABILITY_RANGE.hi))
+    x0 = float(controls.log_permeability if log_permeability0 is None else log_permeability0)
+    if not lo <= x0 <= hi:
+        raise ValueError(f"log_permeability0 = {x0:g} is outside [{lo:.4g}, {hi:.4g}] (Kp {PERMEABILITY_RANGE} m^2)")
+    exponent = jax.jit(lambda c: local_exponent(run, c, smooth))
+
+    def runup_and_slope(x):
+        r, k2, out = exponent(controls._replace(log_permeability=jnp.asarray(x)))
+        check(run, out)
+        return float(r), float(k2 * r)
+
+    x, r, history, converged, bracket = log_residual_root(
+        runup_and_slope, float(np.log(observed_runup)), x0, lo, hi, rtol, xtol, max_iterations, max_step
+    )
+    return PermeabilityFit(float(np.exp(x)), r, float(observed_runup), len(history), history, converged, bracket)

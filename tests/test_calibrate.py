@@ -219,3 +219,77 @@ def test_invalid_data_names_the_argument(fit, case):
 def test_invalid_options_name_the_option(option, value):
     with pytest.raises(ValueError, match=f"^{option} must be"):
         fit_permeable_law(KP, R, RS, H0, **{option: value})
+
+
+# ---------------------------------------------------------------------------
+# Inverse problem: the permeability of an observed runup
+
+
+def _noisy_law(slope_factor):
+    """R = 0.05 (Kp / 1e-6)^0.1 with steps of 0.2 % every 1/7 in ln Kp; slopes reported ``slope_factor`` too steep.
+
+    The shape of a simulated runup: piecewise smooth in Kp, with the derivative
+    of a piece differing from the slope over a wider step.
+    """
+
+    def fn(x):
+        r = 0.05 * np.exp(0.1 * (x - np.log(1e-6))) * (1 + 0.002 * np.floor(x * 7))
+        return float(r), float(slope_factor * 0.1 * r)
+
+    return fn
+
+
+@pytest.mark.parametrize("slope_factor", [0.3, 1.0, 3.0])
+def test_log_residual_root_finds_the_runup_of_a_piecewise_law(slope_factor):
+    from isph_jax.calibrate import log_residual_root
+
+    fn = _noisy_law(slope_factor)
+    target = 0.063
+    x, r, history, converged, _ = log_residual_root(
+        fn, np.log(target), np.log(3e-7), np.log(1e-12), np.log(1e-2), 1e-3, 1e-4, 40, 2.0
+    )
+    assert converged and abs(np.log(r / target)) <= 1e-3
+    assert r == fn(x)[0]
+    assert len(history) <= 25
+
+
+def test_log_residual_root_stops_at_the_range_bound():
+    from isph_jax.calibrate import log_residual_root
+
+    # The target is above every runup of the range: the search pins at the upper bound and stops.
+    x, _, history, converged, bracket = log_residual_root(
+        _noisy_law(1.0), np.log(1.0), np.log(1e-6), np.log(1e-12), np.log(1e-2), 1e-3, 1e-4, 40, 2.0
+    )
+    assert not converged and bracket is None
+    assert x == pytest.approx(np.log(1e-2)) and len(history) < 10
+
+
+@pytest.mark.slow
+def test_invert_permeability_through_the_simulator():
+    """The Kp of a runup simulated at Kp = 1e-5 m^2, from 3.02e-7 m^2, by forward-mode derivatives.
+
+    The short steep porous flume of tests/test_differentiable.py to 0.3 s.
+    Measured there: the runup is not monotone in Kp at the 30 % scale (4.9e-6
+    and 6.4e-6 m^2 give 0.02025 and 0.02006 m), so the permeability is
+    identified to within that scale: the test asserts the runup match and a Kp
+    within a factor of 2.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from isph_jax import differentiable as D
+    from isph_jax.calibrate import invert_permeability
+    from isph_jax.scene import load_scene
+
+    from .test_differentiable import SHORT_FLUME
+
+    scene = load_scene(
+        "steep-porous-beach", {**SHORT_FLUME, "numerics.ppe_tol": 1e-8, "numerics.ppe_max_residual": 1e-6}
+    )
+    run = D.prepare_run(scene, t_end=0.3, dt=1e-3)
+    base = D.controls_of(scene)
+    observed = float(jax.jit(lambda c: D.simulate(run, c).runup)(base._replace(log_permeability=jnp.log(1e-5))))
+    fit = invert_permeability(run, base, observed)
+    assert fit.converged
+    assert abs(np.log(fit.runup / observed)) <= 1e-3
+    assert 0.5 < fit.permeability / 1e-5 < 2.0
