@@ -343,6 +343,21 @@ def simulate(run: FixedRun, controls: Controls) -> RunOutput:
     )
 
 
+def simulate_batch(run: FixedRun, controls: Controls) -> RunOutput:
+    """:func:`simulate` vmapped over the controls given as 1-D arrays (one compiled program for the batch).
+
+    A control that is a scalar (or None) is shared by every member, e.g.
+    ``controls_of(scene)._replace(log_permeability=jnp.log(kp_series))`` runs a
+    permeability series; every output gains a leading batch axis. The members
+    share the particle layout, the steps and the neighbour capacity.
+    """
+    axes = Controls(*(None if x is None or jnp.ndim(x) == 0 else 0 for x in controls))
+    sizes = {jnp.shape(x)[0] for x, a in zip(controls, axes, strict=True) if a == 0}
+    if len(sizes) != 1:
+        raise ValueError(f"simulate_batch needs at least one batched control, all of one length; got lengths {sizes}")
+    return jax.vmap(lambda c: simulate(run, c), in_axes=(axes,))(controls)
+
+
 def simulate_runup(run: FixedRun, controls: Controls) -> jnp.ndarray:
     """The runup ``R`` [m] of the run (subgradient of the maximum), a scalar of ``controls``."""
     return simulate(run, controls).runup

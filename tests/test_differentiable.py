@@ -139,6 +139,8 @@ def test_vmap_over_permeability_equals_separate_runs():
         return o.smooth_runup, o.kinetic_energy, o.state.position, o.flags
 
     batched = jax.jit(jax.vmap(one))(log_kp)
+    series = jax.jit(lambda c: D.simulate_batch(run, c))(base._replace(log_permeability=log_kp))
+    np.testing.assert_allclose(np.asarray(series.kinetic_energy), np.asarray(batched[1]), rtol=1e-12)
     single = jax.jit(one)
     for k, lk in enumerate(log_kp):
         alone = single(lk)
