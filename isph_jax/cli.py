@@ -1,4 +1,4 @@
-"""Command line: ``isph-jax scenes | show | run``, a thin layer over the Python API."""
+"""Command line: ``isph-jax scenes | show | run | sweep``, a thin layer over the Python API."""
 
 from __future__ import annotations
 
@@ -23,7 +23,42 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a field")
     run.add_argument("--out", type=Path, default=None, help="output directory (default runs/<scene name>)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep = sub.add_parser("sweep", help="run a sweep file: a grid of scene overrides, resumable, with a fitted law")
+    sweep.add_argument("sweep", type=Path, help="sweep TOML file")
+    sweep.add_argument("--out", type=Path, required=True, help="output directory (rerun into it to resume)")
+    sweep.add_argument("--backend", choices=("local", "dask"), default="local", help="where points run (default local)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address (default: a local cluster)")
+    sweep.add_argument("--workers", type=int, default=2, help="workers of the local dask cluster (default 2)")
+    sweep.add_argument("--retry-failed", action="store_true", help="rerun points whose stored run failed")
+    sweep.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
+
+
+def sweep_main(args: argparse.Namespace) -> int:
+    """``isph-jax sweep``: 2 on an invalid sweep or options, 1 if any point failed, 130 on an interrupt."""
+    from .sweep import SweepError, format_fits, format_table, load_sweep, run_sweep
+
+    try:
+        sweep = load_sweep(args.sweep)
+        result = run_sweep(
+            sweep,
+            args.out,
+            backend=args.backend,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            retry_failed=args.retry_failed,
+            progress=not args.quiet,
+        )
+    except SweepError as err:
+        print(f"isph-jax: invalid sweep:\n{err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"isph-jax: interrupted; finished points are kept in {args.out}: rerun to resume", file=sys.stderr)
+        return 130
+    print(format_table(result.rows, sweep.grid))
+    if result.fits:
+        print(format_fits(result.fits))
+    return 1 if result.failed else 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     command = args.command or "run"
     if args.command is None:
         args = _parser().parse_args(["run", *(argv if argv is not None else sys.argv[1:])])
+    if command == "sweep":
+        return sweep_main(args)
     try:
         if command == "scenes":
             for name, description in sorted(builtin_scenes().items()):

@@ -1,0 +1,620 @@
+"""Parameter sweeps: a grid of scene overrides, run point by point, resumable, tabulated and fitted.
+
+A sweep file is TOML::
+
+    scene = "steep-porous-beach"        # built-in name or a scene file, relative to the sweep file
+    [set]                               # fixed overrides for every point
+    "numerics.dp" = 0.02
+    [grid]                              # the Cartesian product of these lists, last key fastest
+    "porous.permeability" = [1.21e-10, 3.02e-7, 1.21e-4]
+    "wave.height_ratio" = [0.163, 0.25]
+    [fit]                               # optional
+    group_by = ["wave.height_ratio"]    # one permeable-runup law per group
+
+Keys are the override keys of :func:`~isph_jax.scene.load_scene` (dotted or bare field names); unquoted
+dotted keys (``numerics.dp = 0.02``) work too. Every point's scene is validated by :func:`load_sweep`
+before anything runs.
+
+Output directory ``DIR``:
+
+- ``DIR/points/NNN-<slug>/``: one folder per point (``NNN`` its index in the grid, the slug its grid
+  values), holding ``point.json`` (its overrides), ``scene.toml`` (its resolved scene), the run's outputs and
+  ``summary.json``, written last.
+- ``DIR/results.csv`` and ``DIR/results.json``: a row per point (:data:`COLUMNS` after the grid keys; status
+  ``pending`` for points not run yet), rewritten atomically after every point.
+- ``DIR/fit.json`` and ``DIR/fit.png``: the law R/Rs(Kp/h0^2) fitted per group by
+  :func:`isph_jax.calibrate.fit_permeable_law`, when rows have a permeability and a runup ratio.
+
+A rerun into the same ``DIR`` reuses every point whose ``summary.json`` says ``ok`` and whose
+``scene.toml`` is the point's resolved scene; failed points are kept (rerun with ``retry_failed``); points
+without a summary (interrupted) are run again from an empty folder. A folder whose slug matches a point at
+a new index (a grid extended with more values) is renamed to the new index and reused.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io as _stdio
+import itertools
+import json
+import re
+import shutil
+import sys
+import tomllib
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from . import io, simulate
+from .scene import SceneError, load_scene, scene_to_toml
+
+SWEEP_KEYS = ("fit", "grid", "scene", "set")
+FIT_KEYS = ("group_by",)
+BACKENDS = ("local", "dask")
+COLUMNS = (
+    "status",
+    "runup_m",
+    "runup_over_h0",
+    "runup_ratio",
+    "solid_runup_over_h0",
+    "permeability",
+    "H_over_h0",
+    "h0",
+    "layer_offset",
+    "dp",
+    "steps",
+    "wall_time_s",
+    "max_ppe_residual",
+)
+"""Columns of the results table taken from each point's summary (None where absent), after the grid keys;
+``folder`` (relative to the output directory) is the last column."""
+
+MAX_SLUG = 120
+
+
+class SweepError(ValueError):
+    """An invalid sweep; ``str(error)`` has one line per problem, naming the field, the value and what is allowed."""
+
+    def __init__(self, problems: str | Iterable[str]) -> None:
+        lines = (problems,) if isinstance(problems, str) else tuple(problems)
+        super().__init__("\n".join(lines))
+        self.problems: tuple[str, ...] = lines
+
+
+@dataclass(frozen=True)
+class Point:
+    """One grid point: its index, grid values, all overrides, folder name and resolved scene (TOML)."""
+
+    index: int
+    values: dict[str, Any]
+    overrides: dict[str, Any]
+    folder: str
+    scene_toml: str
+
+    @property
+    def label(self) -> str:
+        return ", ".join(f"{k} = {_text(v)}" for k, v in self.values.items())
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep (see :func:`load_sweep`)."""
+
+    path: Path
+    scene: str
+    fixed: dict[str, Any]
+    grid: dict[str, list]
+    group_by: tuple[str, ...]
+    points: tuple[Point, ...]
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` returns: a row per point (in grid order), the fits per group, the output directory."""
+
+    rows: list[dict[str, Any]]
+    fits: list[dict[str, Any]]
+    out: Path
+
+    @property
+    def failed(self) -> list[dict[str, Any]]:
+        return [r for r in self.rows if r["status"].startswith("failed")]
+
+
+# --------------------------------------------------------------------------
+# Loading
+
+
+def _text(value: Any) -> str:
+    """A grid value as text: shortest round-trip floats, lowercase booleans, lists comma-joined."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, list | tuple):
+        return ",".join(_text(v) for v in value)
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested tables as dotted keys: ``{"numerics": {"dp": 0.02}}`` -> ``{"numerics.dp": 0.02}``."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if isinstance(value, Mapping):
+            out |= _flatten(value, f"{prefix}{key}.")
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def slug(values: Mapping[str, Any]) -> str:
+    """A stable, filesystem-safe name for grid values: ``permeability=3.02e-07_height_ratio=0.25``.
+
+    Keys by their last dotted part (the full key where two share one); characters outside
+    ``[A-Za-z0-9._=,+-]`` become ``-``; past :data:`MAX_SLUG` characters, cut and ended by a hash.
+    """
+    bare = [k.rpartition(".")[2] for k in values]
+    names = [b if bare.count(b) == 1 else k for k, b in zip(values, bare, strict=True)]
+    text = "_".join(f"{n}={_text(v)}" for n, v in zip(names, values.values(), strict=True))
+    text = re.sub(r"[^A-Za-z0-9._=,+-]", "-", text)
+    if len(text) > MAX_SLUG:
+        text = text[: MAX_SLUG - 11] + "-" + hashlib.sha1(text.encode()).hexdigest()[:10]
+    return text
+
+
+def _table(raw: Mapping[str, Any], name: str, problems: list[str]) -> dict[str, Any]:
+    value = raw.get(name, {})
+    if not isinstance(value, Mapping):
+        problems.append(f"{name} = {value!r}: expected a table [{name}]")
+        return {}
+    return _flatten(value)
+
+
+def _scene_source(scene: str, base: Path) -> str:
+    """The scene source for :func:`load_scene`: a built-in name, or a file path resolved against ``base``."""
+    candidate = base / scene
+    return str(candidate.resolve()) if scene.endswith(".toml") or candidate.is_file() else scene
+
+
+def _grid_problems(grid: Mapping[str, Any], fixed: Mapping[str, Any], group_by: Any) -> list[str]:
+    problems = []
+    if not grid:
+        problems.append("[grid] is missing or empty: give at least one key with a list of values, e.g. dp = [0.02]")
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            problems.append(f"grid {key!r} = {values!r}: expected a non-empty list of values")
+        if key in fixed:
+            problems.append(f"{key!r} is in both [set] and [grid]: give it in one of them")
+    if not isinstance(group_by, list) or not all(isinstance(k, str) for k in group_by):
+        problems.append(f"fit.group_by = {group_by!r}: expected a list of [grid] keys")
+    else:
+        problems += [
+            f"fit.group_by: {k!r} is not a [grid] key; allowed: {', '.join(map(repr, grid)) or 'none'}"
+            for k in group_by
+            if k not in grid
+        ]
+    return problems
+
+
+def _points(source: str, fixed: dict[str, Any], grid: dict[str, list]) -> tuple[Point, ...]:
+    """Every grid point with its resolved scene; raise SweepError naming each invalid point and duplicate."""
+    combos = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
+    width = max(3, len(str(len(combos) - 1)))
+    points, errors = [], {}
+    for index, values in enumerate(combos):
+        overrides = fixed | values
+        try:
+            scene_toml = scene_to_toml(load_scene(source, overrides))
+        except SceneError as err:
+            scene_toml = ""
+            errors[index] = err.problems
+        points.append(Point(index, values, overrides, f"{index:0{width}d}-{slug(values)}", scene_toml))
+    first = next(iter(errors.values()), ())
+    common = (
+        [line for line in first if all(line in e for e in errors.values())] if len(errors) == len(points) > 1 else []
+    )
+    problems = [f"every point: {line}" for line in common]
+    for index, lines in errors.items():
+        problems += [f"point {index} ({points[index].label}): {line}" for line in lines if line not in common]
+    if problems:
+        raise SweepError(problems)
+    scenes: dict[str, Point] = {}
+    slugs: dict[str, Point] = {}
+    for p in points:
+        same = scenes.setdefault(p.scene_toml, p)
+        if same is not p:
+            problems.append(f"point {p.index} ({p.label}) is the same scene as point {same.index} ({same.label})")
+        same = slugs.setdefault(p.folder.partition("-")[2], p)
+        if same is not p:
+            problems.append(
+                f"point {p.index} ({p.label}) has the folder name slug of point {same.index} ({same.label})"
+            )
+    if problems:
+        raise SweepError(problems)
+    return tuple(points)
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and completely validate a sweep file (module docstring), every point's scene included.
+
+    Raises SweepError listing every problem: unreadable or invalid TOML, unknown keys, a missing scene,
+    grid values that are not non-empty lists, invalid points (the scene's problems prefixed by the point's
+    values; problems every point has, once) and duplicate points.
+    """
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise SweepError(f"cannot read sweep file '{path}': {err.strerror or err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SweepError(f"sweep file '{path}' is not valid TOML: {err}") from None
+    problems = [
+        f"unknown key {k!r} in sweep file '{path}'; allowed: {', '.join(SWEEP_KEYS)}"
+        for k in raw
+        if k not in SWEEP_KEYS
+    ]
+    if "scene" not in raw:
+        problems.append("missing key 'scene': a built-in scene name or a scene file path relative to the sweep file")
+    elif not isinstance(raw["scene"], str):
+        problems.append(f"scene = {raw['scene']!r}: expected a string, a built-in scene name or a scene file path")
+    fixed, grid, fit = (_table(raw, name, problems) for name in ("set", "grid", "fit"))
+    problems += [f"unknown key fit.{k}; allowed: {', '.join(FIT_KEYS)}" for k in fit if k not in FIT_KEYS]
+    group_by = fit.get("group_by", [])
+    problems += _grid_problems(grid, fixed, group_by)
+    if problems:
+        raise SweepError(problems)
+    source = _scene_source(raw["scene"], path.parent)
+    return Sweep(path, source, fixed, grid, tuple(group_by), _points(source, fixed, grid))
+
+
+# --------------------------------------------------------------------------
+# Running one point
+
+
+def run_point(point: Point, folder: str | Path) -> dict[str, Any]:
+    """Run ``point`` into an emptied ``folder`` and return its summary (also in ``folder/summary.json``).
+
+    A failure of the run (a :class:`~isph_jax.simulate.SimulationError` or any other exception) gives a
+    summary whose status starts ``failed:``; an interrupt propagates and leaves no summary.
+    """
+    folder = Path(folder)
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    io.write_json(folder / "point.json", {"index": point.index, "grid": point.values, "overrides": point.overrides})
+    with io.atomic_path(folder / "scene.toml") as tmp:
+        tmp.write_text(point.scene_toml)
+    scene = load_scene(tomllib.loads(point.scene_toml))
+    try:
+        summary = simulate.run(scene, out=folder, progress=False, keep_frames=False).summary
+    except simulate.SimulationError as err:
+        summary = err.summary
+    except Exception as err:
+        summary = {"status": f"failed: {type(err).__name__}: {err}"}
+    io.write_json(folder / "summary.json", summary)
+    return summary
+
+
+def stored_summary(point: Point, folder: Path) -> dict[str, Any] | None:
+    """The summary a finished run of ``point`` left in ``folder``, or None (absent, unreadable, or another scene)."""
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+        stored = tomllib.loads((folder / "scene.toml").read_text())
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(summary, dict) and isinstance(summary.get("status"), str)
+    return summary if ok and stored == tomllib.loads(point.scene_toml) else None
+
+
+def _adopt(points_dir: Path, point: Point) -> None:
+    """Rename a folder of the same slug at another index (the grid grew) to the point's folder."""
+    target = points_dir / point.folder
+    if target.exists() or not points_dir.is_dir():
+        return
+    tail = point.folder.partition("-")[2]
+    moved = [d for d in points_dir.iterdir() if d.is_dir() and d.name.partition("-")[2] == tail]
+    if len(moved) == 1:
+        moved[0].rename(target)
+
+
+# --------------------------------------------------------------------------
+# Table
+
+
+def row_of(point: Point, summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The table row of a point: grid values, :data:`COLUMNS` from its summary (else a grid key of that name),
+    its folder."""
+    columns = {c: summary.get(c, point.values.get(c)) for c in COLUMNS}
+    return point.values | columns | {"folder": f"points/{point.folder}"}
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return f"{value:.9g}"
+    return json.dumps(value) if isinstance(value, list) else str(value)
+
+
+def write_table(out: Path, sweep: Sweep, rows: list[dict[str, Any]]) -> None:
+    """``results.csv`` and ``results.json`` (rows in grid order), each written atomically."""
+    header = list(rows[0])
+    text = _stdio.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([_cell(r.get(c)) for c in header] for r in rows)
+    with io.atomic_path(out / "results.csv") as tmp:
+        tmp.write_text(text.getvalue())
+    io.write_json(
+        out / "results.json",
+        {"sweep": str(sweep.path), "scene": sweep.scene, "set": sweep.fixed, "grid": sweep.grid, "rows": rows},
+    )
+
+
+def format_table(rows: list[dict[str, Any]], grid: Iterable[str]) -> str:
+    """The table as aligned text: point, grid values, R, R/h0, R/Rs, wall time and status."""
+
+    def num(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    keys = list(grid)
+    head = ["#", *[k.rpartition(".")[2] for k in keys], "R [m]", "R/h0", "R/Rs", "wall [s]", "status"]
+    body = [
+        [
+            str(i),
+            *[_text(r[k]) for k in keys],
+            num(r["runup_m"], ".4f"),
+            num(r["runup_over_h0"], ".3f"),
+            num(r["runup_ratio"], ".3f"),
+            num(r["wall_time_s"], ".1f"),
+            r["status"],
+        ]
+        for i, r in enumerate(rows)
+    ]
+    widths = [max(len(line[j]) for line in [head, *body]) for j in range(len(head))]
+    return "\n".join(
+        "  ".join(c.ljust(w) for c, w in zip(line, widths, strict=True)).rstrip() for line in [head, *body]
+    )
+
+
+# --------------------------------------------------------------------------
+# Fit
+
+
+def _fit_inputs(rows: Iterable[Mapping[str, Any]]) -> tuple[list[float], list[float], list[float], list[float]]:
+    """``(Kp, R, Rs, h0)`` of rows: R = runup_ratio Rs, Rs = solid_runup_over_h0 h0."""
+    rows = list(rows)
+    rs = [r["solid_runup_over_h0"] * r["h0"] for r in rows]
+    return (
+        [r["permeability"] for r in rows],
+        [r["runup_ratio"] * s for r, s in zip(rows, rs, strict=True)],
+        rs,
+        [r["h0"] for r in rows],
+    )
+
+
+def fit_rows(rows: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The rows a law can be fitted to: status ok, with a permeability and a runup ratio."""
+    return [r for r in rows if r["status"] == "ok" and r["permeability"] is not None and r["runup_ratio"] is not None]
+
+
+def groups_of(rows: Iterable[Mapping[str, Any]], group_by: Iterable[str]) -> list[tuple[dict, list]]:
+    """``(group values, rows)`` per distinct value of the ``group_by`` keys, in order of first appearance."""
+    keys = list(group_by)
+    groups: list[tuple[dict, list]] = []
+    for r in rows:
+        values = {k: r[k] for k in keys}
+        match = next((g for g in groups if g[0] == values), None)
+        if match is None:
+            groups.append((values, [r]))
+        else:
+            match[1].append(r)
+    return groups
+
+
+def fit_groups(rows: Iterable[Mapping[str, Any]], group_by: Iterable[str]) -> list[tuple[dict, list, Any]]:
+    """``(group values, rows, LawFit or the error text)`` per group of :func:`fit_rows`, by
+    :func:`~isph_jax.calibrate.fit_permeable_law`."""
+    from .calibrate import fit_permeable_law
+
+    fitted = []
+    for values, members in groups_of(fit_rows(rows), group_by):
+        try:
+            law = fit_permeable_law(*_fit_inputs(members))
+        except ValueError as err:
+            law = str(err)
+        fitted.append((values, members, law))
+    return fitted
+
+
+def fit_entry(values: Mapping[str, Any], members: list[Mapping[str, Any]], law: Any) -> dict[str, Any]:
+    """The ``fit.json`` entry of a group: its values, the folders fitted, ``LawFit.as_dict()`` or ``error``."""
+    entry = {"group": dict(values), "folders": [m["folder"] for m in members]}
+    return entry | ({"error": law} if isinstance(law, str) else law.as_dict())
+
+
+def _group_label(values: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k.rpartition('.')[2]} = {_text(v)}" for k, v in values.items()) or "all points"
+
+
+def format_fits(fits: Iterable[Mapping[str, Any]]) -> str:
+    """One line per fitted group: k1, k2 with standard errors (``nan`` where None), RMS log residual, points."""
+
+    def g(v, fmt):
+        return format(float("nan") if v is None else v, fmt)
+
+    lines = []
+    for f in fits:
+        if "error" in f:
+            lines.append(f"fit {_group_label(f['group'])}: not fitted: {f['error']}")
+        else:
+            lines.append(
+                f"fit {_group_label(f['group'])}: k1 = {g(f['k1'], '.4g')} +- {g(f['k1_se'], '.2g')}, "
+                f"k2 = {g(f['k2'], '.4g')} +- {g(f['k2_se'], '.2g')}, RMS log residual "
+                f"{g(f['rms_log_residual'], '.3g')} ({f['n']} points, {f['method']})"
+            )
+    return "\n".join(lines)
+
+
+def plot_fits(path: Path, fitted: list[tuple[dict, list, Any]]) -> None:
+    """Log-log R/Rs against Kp/h0^2 per group (:func:`fit_groups`): points and fitted line, as a PNG (Agg)."""
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import FormatStrFormatter
+
+    fig = Figure(figsize=(7, 4.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    for k, (values, members, law) in enumerate(fitted):
+        kp, _, rs, h0 = (np.asarray(a, float) for a in _fit_inputs(members))
+        x = kp / h0**2
+        ax.loglog(x, [m["runup_ratio"] for m in members], "o", color=f"C{k}", label=_group_label(values))
+        if not isinstance(law, str):
+            line = np.geomspace(x.min(), x.max(), 100)
+            h, s = np.full_like(line, h0.mean()), np.full_like(line, rs.mean())
+            label = f"R/Rs = {law.k1:.3g} (Kp/h0^2)^{law.k2:.3g}"
+            ax.loglog(line, np.asarray(law.predict(line * h**2, s, h)) / s, "-", color=f"C{k}", label=label)
+    ax.set_xlabel("Kp / h0$^2$")
+    ax.set_ylabel("R / Rs")
+    ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+    ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
+    ax.set_title("Permeable runup: sweep points and fitted law")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    with io.atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+
+
+# --------------------------------------------------------------------------
+# Backends
+
+
+def _run_local(todo: list[Point], points_dir: Path, on_result: Callable[[Point, dict], None], **_) -> None:
+    for point in todo:
+        on_result(point, run_point(point, points_dir / point.folder))
+
+
+def _dask():
+    try:
+        from dask import distributed
+    except ImportError:
+        raise SweepError(
+            "backend 'dask' needs dask.distributed, which is not installed: pip install 'isph-jax[dask]'"
+        ) from None
+    return distributed
+
+
+def _run_dask(
+    todo: list[Point], points_dir: Path, on_result: Callable[[Point, dict], None], scheduler: str | None, workers: int
+) -> None:
+    """Each point a task running :func:`run_point` on a worker (sharing the file system); results as they come."""
+    distributed = _dask()
+    points_dir = points_dir.resolve()
+    cluster = (
+        distributed.LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        )
+        if scheduler is None
+        else contextlib.nullcontext(scheduler)
+    )
+    with cluster as address, distributed.Client(address) as client:
+        futures = {client.submit(run_point, p, str(points_dir / p.folder), pure=False): p for p in todo}
+        for future in distributed.as_completed(futures):
+            try:
+                summary = future.result()
+            except Exception as err:
+                summary = {"status": f"failed: {type(err).__name__} on the dask worker: {err}"}
+            on_result(futures[future], summary)
+
+
+# --------------------------------------------------------------------------
+# The sweep
+
+
+def _progress_line(point: Point, total: int, summary: Mapping[str, Any], note: str) -> str:
+    status = summary.get("status", "?")
+    parts = [f"[{point.index + 1}/{total}] {point.label}: {note or status}"]
+    if summary.get("runup_m") is not None:
+        parts.append(f"R = {summary['runup_m']:.4f} m, R/h0 = {summary['runup_over_h0']:.3f}")
+        if summary.get("runup_ratio") is not None:
+            parts.append(f"R/Rs = {summary['runup_ratio']:.3f}")
+    if summary.get("wall_time_s") is not None:
+        parts.append(f"{summary['wall_time_s']:.1f} s")
+    return ", ".join(parts)
+
+
+def run_sweep(
+    sweep: Sweep,
+    out: str | Path,
+    backend: str = "local",
+    scheduler: str | None = None,
+    workers: int = 2,
+    retry_failed: bool = False,
+    progress: bool = True,
+    stream: TextIO | None = None,
+) -> SweepResult:
+    """Run every point of ``sweep`` not already done into ``out`` (module docstring for the layout).
+
+    ``backend`` ``local`` runs the points in turn in this process; ``dask`` submits each to a
+    dask.distributed scheduler at ``scheduler``, or to a local cluster of ``workers`` processes when None.
+    Progress lines (one per point, then a summary) go to ``stream`` (default stderr) when ``progress``.
+    An interrupt leaves the table of the points finished so far; a rerun resumes.
+    """
+    if backend not in BACKENDS:
+        raise SweepError(f"backend = {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if backend == "dask":
+        _dask()
+    elif scheduler is not None:
+        raise SweepError(f"scheduler = {scheduler!r}: only for backend 'dask'")
+    if workers < 1:
+        raise SweepError(f"workers = {workers}: must be >= 1")
+    stream = stream or sys.stderr
+    out = Path(out)
+    points_dir = out / "points"
+    points_dir.mkdir(parents=True, exist_ok=True)
+    total = len(sweep.points)
+    counts = {"reused": 0, "ran": 0}
+
+    def say(line: str) -> None:
+        if progress:
+            print(line, file=stream, flush=True)
+
+    rows = [row_of(p, {"status": "pending"}) for p in sweep.points]
+    todo = []
+    for p in sweep.points:
+        _adopt(points_dir, p)
+        stored = stored_summary(p, points_dir / p.folder)
+        if stored is None or (retry_failed and stored.get("status") != "ok"):
+            todo.append(p)
+            continue
+        rows[p.index] = row_of(p, stored)
+        counts["reused"] += 1
+        done = stored.get("status") == "ok"
+        note = "skipped (done)" if done else f"{stored.get('status')} (kept; retry_failed / --retry-failed reruns it)"
+        say(_progress_line(p, total, stored, note))
+    write_table(out, sweep, rows)
+
+    def on_result(point: Point, summary: dict) -> None:
+        rows[point.index] = row_of(point, summary)
+        counts["ran"] += 1
+        write_table(out, sweep, rows)
+        say(_progress_line(point, total, summary, ""))
+
+    if todo:
+        runner = _run_local if backend == "local" else _run_dask
+        runner(todo, points_dir, on_result, scheduler=scheduler, workers=workers)
+    fitted = fit_groups(rows, sweep.group_by) if fit_rows(rows) else []
+    fits = [fit_entry(*f) for f in fitted]
+    if fits:
+        io.write_json(out / "fit.json", {"group_by": list(sweep.group_by), "groups": fits})
+        plot_fits(out / "fit.png", fitted)
+    n_failed = sum(r["status"].startswith("failed") for r in rows)
+    say(
+        f"sweep: {total} points, {total - n_failed} ok, {n_failed} failed ({counts['ran']} run, "
+        f"{counts['reused']} reused); table in {out / 'results.csv'}" + (f", fit in {out / 'fit.json'}" if fits else "")
+    )
+    return SweepResult(rows, fits, out)

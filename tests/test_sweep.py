@@ -1,0 +1,375 @@
+"""Sweeps: validation before compute, resuming after an interrupt, the table, the fitted law, Dask and the CLI."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from isph_jax import simulate
+from isph_jax.sweep import SweepError, load_sweep, run_sweep
+
+TINY = """
+scene = "still-water"
+[set]
+"numerics.dp" = 0.05
+"run.t_end" = 0.002
+"run.output_interval" = 0.001
+[grid]
+"physics.viscosity" = {viscosities}
+"""
+"""Still water, 63 particles, 9 steps: points differ in a number only, so they compile once."""
+
+
+def write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def tiny(tmp_path: Path, n: int) -> Path:
+    return write(tmp_path, TINY.format(viscosities=[1e-6, 2e-6, 3e-6, 4e-6][:n]))
+
+
+def sweep_error(tmp_path: Path, text: str) -> str:
+    with pytest.raises(SweepError) as info:
+        load_sweep(write(tmp_path, text))
+    return str(info.value)
+
+
+def table(out: Path) -> list[dict[str, str]]:
+    with open(out / "results.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+STUDY_KP = [
+    1.21e-10,
+    1.88e-10,
+    7.54e-10,
+    1.21e-9,
+    3.02e-9,
+    3.02e-7,
+    1.21e-6,
+    2.71e-6,
+    4.82e-6,
+    7.54e-6,
+    3.02e-5,
+    1.21e-4,
+]
+
+
+class FakeResult:
+    def __init__(self, summary: dict):
+        self.summary = summary
+
+
+def test_points_folders_and_grid_order(tmp_path):
+    text = """
+        scene = "steep-porous-beach"
+        [set]
+        numerics.dp = 0.02
+        [grid]
+        "porous.permeability" = [1.21e-10, 3.02e-7, 1.21e-4]
+        wave.height_ratio = [0.163, 0.25]
+        [fit]
+        group_by = ["wave.height_ratio"]
+    """
+    sweep = load_sweep(write(tmp_path, textwrap.dedent(text)))
+    assert len(sweep.points) == 6 and sweep.group_by == ("wave.height_ratio",)
+    assert sweep.points[3].folder == "003-permeability=3.02e-07_height_ratio=0.25"
+    assert sweep.points[3].overrides == {"numerics.dp": 0.02, "porous.permeability": 3.02e-7, "wave.height_ratio": 0.25}
+    assert "permeability = 3.02e-07" in sweep.points[3].scene_toml and "dp = 0.02" in sweep.points[3].scene_toml
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ('scene = "still-water"\nrepeat = 2\n[grid]\ndp = [0.05]', ["unknown key 'repeat'", "allowed: fit, grid"]),
+        ("[grid]\ndp = [0.05]", ["missing key 'scene'"]),
+        ('scene = "still-water"\n[grid]\ndp = []', ["grid 'dp' = []", "non-empty list"]),
+        ('scene = "still-water"\n[grid]\ndp = 0.05', ["grid 'dp' = 0.05", "non-empty list"]),
+        ('scene = "still-water"', ["[grid] is missing or empty"]),
+        ('scene = "still-water"\n[set]\ndp = 0.05\n[grid]\ndp = [0.04]', ["'dp' is in both [set] and [grid]"]),
+        ('scene = "still-water"\n[grid]\ndp = [0.05]\n[fit]\ngroup_by = ["theta"]', ["fit.group_by: 'theta'"]),
+        ('scene = "still-water"\n[grid]\ndp = [0.05]\n[fit]\nby = 1', ["unknown key fit.by"]),
+        (
+            'scene = "steep-porous-beach"\n[grid]\npermeability = [1e-7, -1e-7]\nheight_ratio = [0.163, 0.25]',
+            [
+                "point 2 (permeability = -1e-07, height_ratio = 0.163): porous.permeability = -1e-07: must be >= 0",
+                "point 3 (permeability = -1e-07, height_ratio = 0.25): porous.permeability = -1e-07: must be >= 0",
+            ],
+        ),
+        (
+            'scene = "still-water"\n[set]\ndpp = 0.05\n[grid]\ntheta = [0.9, 0.95]',
+            ["every point: unknown key 'dpp'"],
+        ),
+        ('scene = "no-such-scene"\n[grid]\ndp = [0.05]', ["point 0 (dp = 0.05): unknown scene 'no-such-scene'"]),
+        (
+            'scene = "still-water"\n[grid]\ndp = [0.05, 0.04, 0.05]',
+            ["point 2 (dp = 0.05) is the same scene as point 0 (dp = 0.05)"],
+        ),
+        ('scene = "still-water"\n[grid]\ndp = [0.05, "0.05"]', ["point 1 (dp = 0.05) is the same scene as point 0"]),
+        ('scene = "still-water"\n[grid\ndp = [0.05]', ["is not valid TOML"]),
+    ],
+    ids=[
+        "unknown-key",
+        "no-scene",
+        "empty-list",
+        "not-a-list",
+        "no-grid",
+        "set-and-grid",
+        "group-by",
+        "fit-key",
+        "bad-point",
+        "bad-set",
+        "unknown-scene",
+        "duplicate",
+        "duplicate-spelled",
+        "bad-toml",
+    ],
+)
+def test_invalid_sweeps_name_field_and_value(tmp_path, text, expected):
+    message = sweep_error(tmp_path, text)
+    for part in expected:
+        assert part in message, message
+
+
+def test_scene_file_relative_to_the_sweep_file(tmp_path, monkeypatch):
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "tank.toml").write_text('scene = "still-water"\nname = "my-tank"\n')
+    path = write(tmp_path, 'scene = "scenes/tank.toml"\n[grid]\ndp = [0.05, 0.04]')
+    monkeypatch.chdir("/")
+    sweep = load_sweep(path)
+    assert 'name = "my-tank"' in sweep.points[1].scene_toml and "dp = 0.04" in sweep.points[1].scene_toml
+
+
+def test_interrupted_sweep_resumes_without_recomputing(tmp_path, monkeypatch):
+    sweep = load_sweep(tiny(tmp_path, 4))
+    out = tmp_path / "out"
+    real = simulate.run
+    calls: list[str] = []
+
+    def interrupted_on_third(scene, out, **kw):
+        calls.append(Path(out).name)
+        if len(calls) == 3:
+            (Path(out) / "particles.h5").write_text("half written")
+            raise KeyboardInterrupt
+        return real(scene, out=out, **kw)
+
+    monkeypatch.setattr(simulate, "run", interrupted_on_third)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sweep, out, progress=False)
+    rows = table(out)
+    assert [r["status"] for r in rows] == ["ok", "ok", "pending", "pending"]
+    assert json.loads((out / "results.json").read_text())["rows"][1]["steps"] == 9
+    folders = [out / "points" / p.folder for p in sweep.points]
+    assert not (folders[2] / "summary.json").exists()
+    mtimes = [(f / "summary.json").stat().st_mtime_ns for f in folders[:2]]
+
+    calls.clear()
+
+    def counted(scene, out, **kw):
+        calls.append(Path(out).name)
+        return real(scene, out=out, **kw)
+
+    monkeypatch.setattr(simulate, "run", counted)
+    log = io.StringIO()
+    result = run_sweep(sweep, out, stream=log)
+    assert calls == [sweep.points[2].folder, sweep.points[3].folder]
+    assert [(f / "summary.json").stat().st_mtime_ns for f in folders[:2]] == mtimes
+    assert [r["status"] for r in result.rows] == ["ok"] * 4 == [r["status"] for r in table(out)]
+    with h5py.File(folders[2] / "particles.h5") as f:  # the half-written file is gone
+        assert len(f["frames"]) == 3
+    text = log.getvalue()
+    assert "[1/4] physics.viscosity = 1e-06: skipped (done)" in text and "[3/4] physics.viscosity = 3e-06: ok" in text
+    assert "sweep: 4 points, 4 ok, 0 failed (2 run, 2 reused)" in text
+
+
+def test_failed_points_are_kept_unless_retried_and_changed_scenes_rerun(tmp_path, monkeypatch):
+    sweep = load_sweep(tiny(tmp_path, 3))
+    out = tmp_path / "out"
+    calls: list[float] = []
+
+    def fake_run(scene, out, **kw):
+        calls.append(scene.physics.viscosity)
+        if scene.physics.viscosity == 2e-6:
+            raise simulate.SimulationError("step 1 failed", {"status": "failed: pressure solve", "steps": 0})
+        return FakeResult({"status": "ok", "steps": 9, "dp": scene.numerics.dp})
+
+    monkeypatch.setattr(simulate, "run", fake_run)
+    first = run_sweep(sweep, out, progress=False)
+    assert [r["status"] for r in first.rows] == ["ok", "failed: pressure solve", "ok"] and len(first.failed) == 1
+    assert json.loads((out / "points" / sweep.points[1].folder / "summary.json").read_text())["status"].startswith(
+        "failed"
+    )
+    calls.clear()
+    assert [r["status"] for r in run_sweep(sweep, out, progress=False).rows] == [r["status"] for r in first.rows]
+    assert calls == []
+    run_sweep(sweep, out, retry_failed=True, progress=False)
+    assert calls == [2e-6]
+
+    # Another [set] value is another scene: every point runs again.
+    calls.clear()
+    changed = load_sweep(write(tmp_path, tiny(tmp_path, 3).read_text().replace("0.002", "0.003")))
+    run_sweep(changed, out, progress=False)
+    assert calls == [1e-6, 2e-6, 3e-6]
+
+    # A grid grown at the front: the stored points move to their new index and are reused.
+    calls.clear()
+    grown = load_sweep(write(tmp_path, changed.path.read_text().replace("[1e-06,", "[5e-07, 1e-06,")))
+    result = run_sweep(grown, out, progress=False)
+    assert calls == [5e-7]
+    assert [r["status"] for r in result.rows] == ["ok", "ok", "failed: pressure solve", "ok"]
+    assert sorted(p.name for p in (out / "points").iterdir()) == [p.folder for p in grown.points]
+    assert result.rows[3]["folder"] == "points/003-viscosity=3e-06"
+
+
+def test_an_exception_in_a_point_is_a_failed_point(tmp_path, monkeypatch):
+    def broken(scene, out, **kw):
+        raise FloatingPointError("nan in the pressure")
+
+    monkeypatch.setattr(simulate, "run", broken)
+    result = run_sweep(load_sweep(tiny(tmp_path, 1)), tmp_path / "out", progress=False)
+    assert result.rows[0]["status"] == "failed: FloatingPointError: nan in the pressure"
+
+
+def test_fit_per_group_matches_fit_permeable_law(tmp_path, monkeypatch):
+    calibrate = pytest.importorskip("isph_jax.calibrate")
+    sweep = load_sweep(
+        write(
+            tmp_path,
+            f'scene = "steep-porous-beach"\n[grid]\n"wave.height_ratio" = [0.163, 0.25]\n"porous.permeability" = {STUDY_KP}\n'
+            '[fit]\ngroup_by = ["wave.height_ratio"]\n',
+        )
+    )
+    h0 = 0.21
+    solid = {0.163: 0.44, 0.25: 0.52}
+    truth = {0.163: (0.6, -0.03), 0.25: (0.5, -0.05)}  # (k1, k2) of R = k1 Rs (Kp / h0^2)^k2 per wave height
+
+    def law_run(scene, out, **kw):
+        """A summary on the law, times a deterministic scatter of about 2 %."""
+        height, kp = scene.wave.height_ratio, scene.porous.permeability
+        k1, k2 = truth[height]
+        ratio = k1 * (kp / h0**2) ** k2 * np.exp(0.02 * np.sin(1e3 * kp**0.1))
+        return FakeResult(
+            {
+                "status": "ok",
+                "permeability": kp,
+                "h0": h0,
+                "H_over_h0": height,
+                "solid_runup_over_h0": solid[height],
+                "runup_ratio": ratio,
+                "runup_over_h0": ratio * solid[height],
+                "runup_m": ratio * solid[height] * h0,
+            }
+        )
+
+    monkeypatch.setattr(simulate, "run", law_run)
+    result = run_sweep(sweep, tmp_path / "out", progress=False)
+    stored = json.loads((tmp_path / "out" / "fit.json").read_text())
+    assert stored["group_by"] == ["wave.height_ratio"]
+    assert [g["group"] for g in stored["groups"]] == [{"wave.height_ratio": 0.163}, {"wave.height_ratio": 0.25}]
+    assert stored["groups"] == json.loads(json.dumps(result.fits))
+    for group in stored["groups"]:
+        height = group["group"]["wave.height_ratio"]
+        rows = [r for r in result.rows if r["wave.height_ratio"] == height]
+        assert group["folders"] == [r["folder"] for r in rows] and len(rows) == 12
+        rs = np.array([r["solid_runup_over_h0"] * h0 for r in rows])
+        ratio = np.array([r["runup_ratio"] for r in rows])
+        kp = np.array([r["permeability"] for r in rows])
+        expected = calibrate.fit_permeable_law(kp, ratio * rs, rs, np.full(12, h0)).as_dict()
+        np.testing.assert_allclose(group.pop("covariance"), expected.pop("covariance"), rtol=1e-9)
+        for key, value in expected.items():
+            assert group[key] == (pytest.approx(value, rel=1e-9) if isinstance(value, float) else value), key
+        assert (group["k1"], group["k2"]) == pytest.approx(truth[height], rel=0.05)
+    assert (tmp_path / "out" / "fit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_dask_backend_gives_the_local_table(tmp_path):
+    from dask.distributed import LocalCluster
+
+    sweep = load_sweep(tiny(tmp_path, 4))
+    local = run_sweep(sweep, tmp_path / "local", progress=False)
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        remote = run_sweep(
+            sweep, tmp_path / "dask", backend="dask", scheduler=cluster.scheduler_address, progress=False
+        )
+
+    def timeless(rows):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+    assert timeless(remote.rows) == timeless(local.rows)
+    assert all(r["status"] == "ok" and r["steps"] == 9 for r in remote.rows)
+    assert timeless(table(tmp_path / "dask")) == timeless(table(tmp_path / "local"))
+    for p in sweep.points:
+        assert (tmp_path / "dask" / "points" / p.folder / "particles.h5").exists()
+
+
+def test_dask_backend_without_dask_says_what_to_install(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "dask", None)
+    with pytest.raises(SweepError, match=r"pip install 'isph-jax\[dask\]'"):
+        run_sweep(load_sweep(tiny(tmp_path, 1)), tmp_path / "out", backend="dask")
+    assert not (tmp_path / "out").exists()
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "isph_jax.cli", *args], capture_output=True, text=True)
+
+
+def test_cli_sweep_end_to_end(tmp_path):
+    path, out = tiny(tmp_path, 2), tmp_path / "out"
+    proc = _cli("sweep", str(path), "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    for name in ("results.csv", "results.json", "points/000-viscosity=1e-06/summary.json"):
+        assert (out / name).exists()
+    assert (out / "points" / "001-viscosity=2e-06" / "point.json").exists()
+    assert "[2/2] physics.viscosity = 2e-06: ok" in proc.stderr and "sweep: 2 points, 2 ok" in proc.stderr
+    header, *lines = proc.stdout.splitlines()
+    assert header.split() == ["#", "viscosity", "R", "[m]", "R/h0", "R/Rs", "wall", "[s]", "status"]
+    assert [(line.split()[1], line.split()[-1]) for line in lines] == [("1e-06", "ok"), ("2e-06", "ok")]
+    again = _cli("sweep", str(path), "--out", str(out), "--quiet")
+    assert again.returncode == 0 and again.stderr == "" and len(again.stdout.splitlines()) == 3
+
+
+def test_cli_sweep_bad_file_exits_2_naming_the_field(tmp_path):
+    path = write(tmp_path, 'scene = "dam-break"\n[grid]\n"numerics.dp" = [0.02, -0.01]')
+    proc = _cli("sweep", str(path), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2
+    assert "point 1 (numerics.dp = -0.01): numerics.dp = -0.01: must be > 0" in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_sweep_dask_local_cluster_gives_the_local_table(tmp_path):
+    path = tiny(tmp_path, 2)
+    local = _cli("sweep", str(path), "--out", str(tmp_path / "local"), "--quiet")
+    remote = _cli("sweep", str(path), "--out", str(tmp_path / "dask"), "--backend", "dask", "--workers", "1")
+    assert local.returncode == 0 and remote.returncode == 0, remote.stderr
+    assert "[2/2] physics.viscosity = 2e-06: ok" in remote.stderr
+
+    def timeless(rows):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+    assert timeless(table(tmp_path / "dask")) == timeless(table(tmp_path / "local"))
+
+
+def test_cli_sweep_exits_1_when_a_point_fails(tmp_path):
+    path = write(tmp_path, 'scene = "dam-break"\n[set]\ndp = 0.0146\nt_end = 0.02\n[grid]\nppe_maxiter = [1]')
+    proc = _cli("sweep", str(path), "--out", str(tmp_path / "out"), "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    assert "failed: pressure Poisson solve did not converge" in proc.stdout
+
+
+@pytest.mark.parametrize(("name", "n"), [("quick", 2), ("steep-permeability", 24)])
+def test_example_sweeps_are_valid(name, n):
+    sweep = load_sweep(Path(__file__).resolve().parents[1] / "examples" / "sweeps" / f"{name}.toml")
+    assert len(sweep.points) == n
