@@ -26,7 +26,15 @@ def _parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser("sweep", help="run a sweep file: a grid of scene overrides, resumable, with a fitted law")
     sweep.add_argument("sweep", type=Path, help="sweep TOML file")
     sweep.add_argument("--out", type=Path, required=True, help="output directory (rerun into it to resume)")
-    sweep.add_argument("--backend", choices=("local", "dask"), default="local", help="where points run (default local)")
+    sweep.add_argument(
+        "--backend",
+        choices=("local", "dask", "batch"),
+        default="local",
+        help="where points run (default local): local, in turn (adaptive steps); dask, a task per point; batch, "
+        "points differing only in porous.permeability, numerics.theta or a paddle wave's wave.height_ratio as one "
+        "vmapped fixed-step program per batch, for a GPU (on a CPU usually slower than local); its rows come from "
+        "fixed-step runs with the runup sampled every step, and no particles.h5 is written",
+    )
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address (default: a local cluster)")
     sweep.add_argument("--workers", type=int, default=2, help="workers of the local dask cluster (default 2)")
     sweep.add_argument("--retry-failed", action="store_true", help="rerun points whose stored run failed")

@@ -388,7 +388,7 @@ def check(run: FixedRun, out: RunOutput) -> RunOutput:
                     f"above {run.config.neighbours.capacity}"
                 )
             problems.append(text)
-        elif ratio[k] > 1.0:
+        elif ratio[k] > 1.0 + 1e-9:  # dt = t_end / n_steps may round an ulp above a capped natural step
             problems.append(
                 f"the fixed step dt = {run.dt:.4g} s is {ratio[k]:.3g} times the natural (CFL, force, viscous) "
                 f"step somewhere in the run{member}: pass a smaller dt to prepare_run"

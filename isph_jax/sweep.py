@@ -29,6 +29,35 @@ A rerun into the same ``DIR`` reuses every point whose ``summary.json`` says ``o
 ``scene.toml`` is the point's resolved scene; failed points are kept (rerun with ``retry_failed``); points
 without a summary (interrupted) are run again from an empty folder. A folder whose slug matches a point at
 a new index (a grid extended with more values) is renamed to the new index and reused.
+
+Backends
+--------
+- ``local`` (default): the points in turn in this process, each by :func:`isph_jax.simulate.run`: adaptive
+  time steps, runup sampled every output frame (``run.output_interval``), ``particles.h5`` and the probe
+  tables written into the point's folder.
+- ``dask``: each point a task running the same :func:`run_point` on a dask.distributed worker (sharing the
+  file system); the same rows as ``local``.
+- ``batch``: vmapped batches where the layout allows. The points still to run are grouped by their resolved
+  scene with the traced controls of :func:`isph_jax.differentiable.simulate` blanked (:data:`BATCH_FIELDS`:
+  ``porous.permeability``, ``numerics.theta`` and, for paddle waves only, ``wave.height_ratio``; not
+  ``porous.porosity``, which sets the porous lattice spacing dp/sqrt(Nw) and h, nor anything else that
+  shapes the particle layout). Each group is one batch (a point that shares its layout with no other is a
+  batch of one): :func:`~isph_jax.differentiable.prepare_run` on its first member's scene with
+  ``t_end = run.t_end`` and ``dt = numerics.dt_max``, then one compiled
+  :func:`~isph_jax.differentiable.simulate_batch` over the members' controls, then every member checked
+  on its own by :func:`~isph_jax.differentiable.check` (a failed member does not fail the others) and its
+  folder written as with the other backends (``point.json``, ``scene.toml``, ``summary.json`` last), but
+  without ``particles.h5``, ``runup.csv`` or ``gauges.csv``: only the summary. Rows come from
+  **fixed-step runs** (``time_stepping = "fixed"``, ``steps`` steps of ``dt``, a step above the natural
+  CFL/force/viscous one fails the member: lower ``numerics.dt_max``) with the **runup sampled every step**
+  on device (``runup_sampling = "every step"``), so they are not comparable bit-for-bit with ``local``
+  or ``dask`` rows; ``wall_time_s`` is the batch's wall time (build, compile and run) over its members,
+  ``batch_wall_time_s`` and ``batch_size`` the batch's. Use it where one compiled program for a whole
+  series pays: a GPU running a permeability series (or wave heights, or thresholds) at once. On a CPU it
+  is usually slower than ``local`` (measured: 0.63x its speed for 8 members on 2 cores). A permeability
+  given by ``porous.grain_diameter`` is not batched (vary ``porous.permeability``), and a batch holds every
+  member's particles at once (split a sweep whose batch does not fit in device memory). Resuming works as
+  for the other backends: finished members are skipped and batches are formed from the points still to run.
 """
 
 from __future__ import annotations
@@ -42,6 +71,7 @@ import json
 import re
 import shutil
 import sys
+import time
 import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -53,7 +83,15 @@ from .scene import SceneError, load_scene, scene_to_toml
 
 SWEEP_KEYS = ("fit", "grid", "scene", "set")
 FIT_KEYS = ("group_by",)
-BACKENDS = ("local", "dask")
+BACKENDS = ("local", "dask", "batch")
+BATCH_FIELDS = (("porous", "permeability"), ("numerics", "theta"), ("wave", "height_ratio"))
+"""``(table, field)`` of the scene fields the members of one ``batch`` batch may differ in: traced controls of
+:func:`isph_jax.differentiable.simulate` (``wave.height_ratio`` only where ``wave.generation = "paddle"``)."""
+FIXED_STEP_NOTE = (
+    "fixed-step run (backend batch, isph_jax.differentiable.simulate_batch): steps of dt, runup sampled every "
+    "step on device; not comparable bit-for-bit with local or dask rows (adaptive steps, runup sampled every "
+    "output frame); no particles.h5"
+)
 COLUMNS = (
     "status",
     "runup_m",
@@ -279,13 +317,7 @@ def run_point(point: Point, folder: str | Path) -> dict[str, Any]:
     summary whose status starts ``failed:``; an interrupt propagates and leaves no summary.
     """
     folder = Path(folder)
-    if folder.exists():
-        shutil.rmtree(folder)
-    folder.mkdir(parents=True)
-    io.write_json(folder / "point.json", {"index": point.index, "grid": point.values, "overrides": point.overrides})
-    with io.atomic_path(folder / "scene.toml") as tmp:
-        tmp.write_text(point.scene_toml)
-    scene = load_scene(tomllib.loads(point.scene_toml))
+    scene = start_folder(point, folder)
     try:
         summary = simulate.run(scene, out=folder, progress=False, keep_frames=False).summary
     except simulate.SimulationError as err:
@@ -294,6 +326,17 @@ def run_point(point: Point, folder: str | Path) -> dict[str, Any]:
         summary = {"status": f"failed: {type(err).__name__}: {err}"}
     io.write_json(folder / "summary.json", summary)
     return summary
+
+
+def start_folder(point: Point, folder: Path):
+    """Empty ``folder``, write the point's ``point.json`` and ``scene.toml`` and return its scene."""
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    io.write_json(folder / "point.json", {"index": point.index, "grid": point.values, "overrides": point.overrides})
+    with io.atomic_path(folder / "scene.toml") as tmp:
+        tmp.write_text(point.scene_toml)
+    return load_scene(tomllib.loads(point.scene_toml))
 
 
 def stored_summary(point: Point, folder: Path) -> dict[str, Any] | None:
@@ -531,6 +574,150 @@ def _run_dask(
             on_result(futures[future], summary)
 
 
+def batch_key(point: Point) -> str:
+    """The point's resolved scene with :data:`BATCH_FIELDS` blanked, as canonical JSON: points of one key
+    share the particle layout, the steps and the compiled program, and differ only in traced controls."""
+    scene = tomllib.loads(point.scene_toml)
+    for table, field in BATCH_FIELDS:
+        section = scene.get(table)
+        if not isinstance(section, dict) or field not in section:
+            continue
+        if table == "wave" and section.get("generation") != "paddle":
+            continue  # a wave laid out from its profile: H/h0 shapes the particles
+        section[field] = None
+    return json.dumps(scene, sort_keys=True, default=str)
+
+
+def batches(points: Iterable[Point]) -> list[list[Point]]:
+    """``points`` grouped by :func:`batch_key`, groups in order of their first point, points in grid order."""
+    groups: dict[str, list[Point]] = {}
+    for p in points:
+        groups.setdefault(batch_key(p), []).append(p)
+    return list(groups.values())
+
+
+def _batch_summary(scene, layout, run, out, k: int) -> dict[str, Any]:
+    """The summary of member ``k`` of a batch (host outputs ``out`` of the whole batch), status included."""
+    import jax
+
+    from . import differentiable
+    from .scene import smoothing_length
+
+    member = jax.tree_util.tree_map(lambda a: a[k], out)
+    summary: dict[str, Any] = {
+        "scene": scene.name,
+        "family": scene.family,
+        "status": "ok",
+        "backend": "batch",
+        "time_stepping": "fixed",
+        "runup_sampling": "every step",
+        "note": FIXED_STEP_NOTE,
+        "n_fluid": layout.n_fluid,
+        "n_boundary": layout.n_boundary,
+        "geometry_built": layout.built or {},
+        "dp": scene.numerics.dp,
+        "h": smoothing_length(scene),
+        "dtype": scene.dtype,
+        "t_end": run.t_end,
+        "device": str(jax.devices()[0]),
+    }
+    summary |= simulate.wave_summary(scene, layout)
+    summary |= simulate.porous_summary(scene, layout)
+    try:
+        differentiable.check(run, member)
+    except simulate.SimulationError as err:
+        summary["status"] = f"failed: {err}"
+        summary["problems"] = err.summary.get("problems", [])
+        if float(member.dt_ratio) > 1.0:
+            summary["hint"] = "the batch backend steps by numerics.dt_max: lower it"
+    step = int(member.runup_step)
+    if run.beach is not None:
+        h0 = summary.get("h0") or layout.still_depth
+        reached = step >= 0
+        summary["runup_m"] = float(member.runup) if reached else None
+        summary["runup_over_h0"] = float(member.runup) / h0 if reached else None
+        summary["runup_time_s"] = step * run.dt if reached else None
+        summary["runup_step"] = step
+        summary["smooth_runup_m"] = float(member.smooth_runup)
+    summary |= {
+        "steps": run.n_steps,
+        "dt": run.dt,
+        "chunk": run.chunk,
+        "max_ppe_residual": float(member.max_residual),
+        "dt_ratio": float(member.dt_ratio),
+        "kinetic_energy_J_per_m": float(member.kinetic_energy),
+        "failed_step": int(member.first_failure) if int(member.first_failure) >= 0 else None,
+        "neighbour_capacity": run.config.neighbours.capacity,
+    }
+    if summary["status"] == "ok":
+        reference = simulate.solid_runup_reference(scene, summary)
+        if reference is not None and summary.get("runup_over_h0") is not None:
+            summary["solid_runup_over_h0"], summary["runup_ratio_reference"] = reference
+            summary["runup_ratio"] = summary["runup_over_h0"] / reference[0]
+    return summary
+
+
+def run_batch(members: list[Point], points_dir: Path) -> list[dict[str, Any]]:
+    """Run ``members`` (points of one :func:`batch_key`) as one vmapped fixed-step batch; their summaries.
+
+    Each member's folder is emptied and gets ``point.json`` and ``scene.toml`` first and ``summary.json``
+    (atomically) once the batch is done; an exception of the whole batch (building, compiling, running)
+    fails every member with its text, an interrupt propagates and leaves no summary.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from . import differentiable
+    from .scene.build import build_layout
+
+    scenes = [start_folder(p, points_dir / p.folder) for p in members]
+    first = scenes[0]
+    start = time.perf_counter()
+    try:
+        run = differentiable.prepare_run(first, t_end=first.run.t_end, dt=first.numerics.dt_max)
+        layout = build_layout(first)  # the members' common layout, for the counts and the wave and porous summaries
+        each = [differentiable.controls_of(s) for s in scenes]
+        controls = differentiable.Controls(
+            *(None if values[0] is None else jnp.stack(values) for values in zip(*each, strict=True))
+        )
+        program = jax.jit(lambda c: differentiable.simulate_batch(run, c)._replace(state=None))
+        built = time.perf_counter()
+        compiled = program.lower(controls).compile()
+        compiled_at = time.perf_counter()
+        out = jax.device_get(compiled(controls))
+    except Exception as err:
+        wall = time.perf_counter() - start
+        failed = {
+            "status": f"failed: {type(err).__name__}: {err}",
+            "backend": "batch",
+            "batch_size": len(members),
+            "batch_wall_time_s": wall,
+        }
+        summaries = [dict(failed) for _ in members]
+    else:
+        wall = time.perf_counter() - start
+        summaries = [_batch_summary(s, layout, run, out, k) for k, s in enumerate(scenes)]
+        for k, summary in enumerate(summaries):
+            summary |= {
+                "wall_time_s": wall / len(members),
+                "batch_wall_time_s": wall,
+                "batch_prepare_time_s": built - start,
+                "batch_compile_time_s": compiled_at - built,
+                "batch_size": len(members),
+                "batch_member": k,
+                "batch_folders": [p.folder for p in members],
+            }
+    for p, summary in zip(members, summaries, strict=True):
+        io.write_json(points_dir / p.folder / "summary.json", summary)
+    return summaries
+
+
+def _run_batch(todo: list[Point], points_dir: Path, on_result: Callable[[Point, dict], None], **_) -> None:
+    for members in batches(todo):
+        for p, summary in zip(members, run_batch(members, points_dir), strict=True):
+            on_result(p, summary)
+
+
 # --------------------------------------------------------------------------
 # The sweep
 
@@ -560,7 +747,9 @@ def run_sweep(
     """Run every point of ``sweep`` not already done into ``out`` (module docstring for the layout).
 
     ``backend`` ``local`` runs the points in turn in this process; ``dask`` submits each to a
-    dask.distributed scheduler at ``scheduler``, or to a local cluster of ``workers`` processes when None.
+    dask.distributed scheduler at ``scheduler``, or to a local cluster of ``workers`` processes when None;
+    ``batch`` runs the points that differ only in traced controls as vmapped fixed-step batches in this
+    process (module docstring: for a GPU; rows from fixed-step runs, no ``particles.h5``).
     Progress lines (one per point, then a summary) go to ``stream`` (default stderr) when ``progress``.
     An interrupt leaves the table of the points finished so far; a rerun resumes.
     """
@@ -605,7 +794,7 @@ def run_sweep(
         say(_progress_line(point, total, summary, ""))
 
     if todo:
-        runner = _run_local if backend == "local" else _run_dask
+        runner = {"local": _run_local, "dask": _run_dask, "batch": _run_batch}[backend]
         runner(todo, points_dir, on_result, scheduler=scheduler, workers=workers)
     fitted = fit_groups(rows, sweep.group_by) if fit_rows(rows) else []
     fits = [fit_entry(*f) for f in fitted]

@@ -11,10 +11,12 @@ import textwrap
 from pathlib import Path
 
 import h5py
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from isph_jax import simulate
+from isph_jax.state import Flag
 from isph_jax.sweep import SweepError, load_sweep, run_sweep
 
 TINY = """
@@ -373,3 +375,164 @@ def test_cli_sweep_exits_1_when_a_point_fails(tmp_path):
 def test_example_sweeps_are_valid(name, n):
     sweep = load_sweep(Path(__file__).resolve().parents[1] / "examples" / "sweeps" / f"{name}.toml")
     assert len(sweep.points) == n
+
+
+# --------------------------------------------------------------------------
+# The batch backend
+
+SMALL_POROUS = """
+scene = "steep-porous-beach"
+[set]
+"numerics.dp" = 0.03
+"geometry.flat_length" = 0.6
+"geometry.flume_length" = 1.5
+"wave.gauges" = [0.4]
+"run.t_end" = 0.02
+"run.output_interval" = 0.01
+[grid]
+"""
+"""Steep porous beach, paddle wave, 657 particles; 0.02 s is 20 fixed steps at dt_max = 1e-3 s."""
+
+
+def small_porous(tmp_path: Path, grid: str) -> Path:
+    return write(tmp_path, SMALL_POROUS + textwrap.dedent(grid))
+
+
+def test_batch_groups_points_that_differ_in_traced_controls_only(tmp_path):
+    from isph_jax.sweep import batches
+
+    def sizes(grid: str) -> list[int]:
+        fixed = SMALL_POROUS.replace('"numerics.dp" = 0.03\n', "") if "numerics.dp" in grid else SMALL_POROUS
+        return [len(b) for b in batches(load_sweep(write(tmp_path, fixed + grid)).points)]
+
+    assert sizes('"porous.permeability" = [1e-9, 1e-7, 1e-5]\n"numerics.theta" = [0.85, 0.9]') == [6]
+    assert sizes('"wave.height_ratio" = [0.1, 0.163]') == [2]  # a paddle wave: H/h0 is traced
+    assert sizes('"numerics.dp" = [0.03, 0.035]') == [1, 1]
+    assert sizes('"porous.porosity" = [0.4, 0.49]') == [1, 1]  # Nw sets the porous lattice and h
+    assert sizes('"numerics.dp" = [0.03, 0.035]\n"porous.permeability" = [1e-9, 1e-7]') == [2, 2]
+    assert sizes('"wave.generation" = ["profile"]\n"wave.height_ratio" = [0.1, 0.163]') == [1, 1]
+
+
+def _fake_batch(run, controls):
+    """Outputs of a batch without running it: member k rises k mm, the member with theta 0.9 fails (non-finite)."""
+    from isph_jax import differentiable as D
+
+    n = controls.theta.shape[0]
+    k = jnp.arange(n, dtype=jnp.float64)
+    bad = jnp.abs(controls.theta - 0.9) < 1e-12
+    return D.RunOutput(
+        runup=1e-3 * k,
+        smooth_runup=1e-3 * k,
+        runup_step=jnp.full(n, 4, jnp.int32),
+        kinetic_energy=k,
+        state=None,
+        flags=jnp.where(bad, jnp.int32(int(Flag.NON_FINITE)), 0).astype(jnp.int32),
+        first_failure=jnp.where(bad, 3, -1).astype(jnp.int32),
+        max_residual=1e-9 + 0 * k,
+        dt_ratio=0.5 + 0 * k,
+    )
+
+
+def test_batch_member_failure_keeps_the_others(tmp_path, monkeypatch):
+    from isph_jax import differentiable as D
+
+    monkeypatch.setattr(D, "simulate_batch", _fake_batch)
+    sweep = load_sweep(small_porous(tmp_path, '"numerics.theta" = [0.85, 0.9, 0.95]'))
+    out = tmp_path / "out"
+    result = run_sweep(sweep, out, backend="batch", progress=False)
+    status = [r["status"] for r in result.rows]
+    assert status[0] == status[2] == "ok" and status[1].startswith("failed: steep-porous-beach: step 3 at t = 0.003 s")
+    assert [r["runup_m"] for r in result.rows] == pytest.approx([0.0, 1e-3, 2e-3])
+    assert [r["status"] for r in table(out)] == status
+    for k, p in enumerate(sweep.points):
+        summary = json.loads((out / "points" / p.folder / "summary.json").read_text())
+        assert summary["batch_size"] == 3 and summary["batch_member"] == k and summary["runup_time_s"] == 4e-3
+    assert (out / "points" / sweep.points[1].folder / "point.json").exists()
+
+    # Retried: only the failed member runs, as a batch of one; an exception of a whole batch fails its members.
+    def broken(run, controls):
+        assert len(controls.theta) == 1
+        raise RuntimeError("out of device memory")
+
+    monkeypatch.setattr(D, "simulate_batch", broken)
+    retried = run_sweep(sweep, out, backend="batch", retry_failed=True, progress=False)
+    assert [r["status"] for r in retried.rows] == ["ok", "failed: RuntimeError: out of device memory", "ok"]
+    assert retried.rows[2]["runup_m"] == pytest.approx(2e-3)
+
+
+@pytest.mark.filterwarnings("ignore:Data has no positive values")  # 0.02 s: the runup is still below h0
+def test_batch_backend_equals_separate_fixed_step_runs_and_resumes(tmp_path, monkeypatch):
+    import dataclasses
+    import tomllib
+
+    import jax
+
+    from isph_jax import differentiable as D
+    from isph_jax.scene import load_scene
+
+    kp = [1.21e-10, 3.02e-7, 1.21e-4]
+    sweep = load_sweep(small_porous(tmp_path, f'"porous.permeability" = {kp}'))
+    real, sizes = D.simulate_batch, []
+
+    def counted(run, controls):
+        sizes.append(len(controls.log_permeability))
+        return real(run, controls)
+
+    monkeypatch.setattr(D, "simulate_batch", counted)
+    out = tmp_path / "out"
+    result = run_sweep(sweep, out, backend="batch", progress=False)
+    assert sizes == [3]  # one batch, one compiled program
+    folders = [out / "points" / p.folder for p in sweep.points]
+    summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
+
+    # The same scenes run one by one (one compile: the runs differ only in their arrays).
+    runs = [D.prepare_run(load_scene(tomllib.loads(p.scene_toml))) for p in sweep.points]
+    first = runs[0]
+    assert all((r.config, r.n_steps, r.dt, r.beach) == (first.config, 20, 1e-3, first.beach) for r in runs)
+    alone = jax.jit(
+        lambda particles, params, state, c: D.simulate(
+            dataclasses.replace(first, particles=particles, params=params, state=state), c
+        )
+    )
+    for run, summary, row in zip(runs, summaries, result.rows, strict=True):
+        ref = D.check(run, alone(run.particles, run.params, run.state, D.controls_of(run.scene)))
+        h0 = run.scene.geometry.still_depth
+        assert summary["status"] == row["status"] == "ok"
+        assert summary["runup_m"] == pytest.approx(float(ref.runup), abs=1e-10) == row["runup_m"]
+        assert summary["runup_over_h0"] == pytest.approx(float(ref.runup) / h0, abs=1e-9)
+        assert summary["runup_time_s"] == pytest.approx(int(ref.runup_step) * 1e-3)
+        assert summary["max_ppe_residual"] == pytest.approx(float(ref.max_residual), rel=1e-6, abs=1e-14)
+        assert summary["permeability"] == run.scene.porous.permeability and summary["h0"] == h0
+        assert summary["runup_ratio"] == pytest.approx(summary["runup_over_h0"] / summary["solid_runup_over_h0"])
+        assert summary["H_over_h0"] == pytest.approx(0.163) and summary["porosity"] == 0.49
+        assert (summary["n_fluid"] + summary["n_boundary"], summary["dp"]) == (657, 0.03)
+        assert (summary["steps"], summary["dt"], summary["batch_size"]) == (20, 1e-3, 3)
+        assert (summary["backend"], summary["time_stepping"], summary["runup_sampling"]) == (
+            "batch",
+            "fixed",
+            "every step",
+        )
+        assert summary["wall_time_s"] == pytest.approx(summary["batch_wall_time_s"] / 3)
+    assert np.ptp([s["runup_m"] for s in summaries]) > 1e-5  # the drag acts: the members differ
+    assert not any((f / "particles.h5").exists() for f in folders)
+
+    # An interrupted member: the rerun batches only the members still to run and keeps the others.
+    (folders[1] / "summary.json").unlink()
+    mtimes = [(folders[k] / "summary.json").stat().st_mtime_ns for k in (0, 2)]
+    sizes.clear()
+    log = io.StringIO()
+    again = run_sweep(sweep, out, backend="batch", stream=log)
+    assert sizes == [1]
+    assert [(folders[k] / "summary.json").stat().st_mtime_ns for k in (0, 2)] == mtimes
+    assert again.rows[1]["runup_m"] == pytest.approx(summaries[1]["runup_m"], abs=1e-12)
+    assert [r["status"] for r in table(out)] == ["ok"] * 3
+    assert "skipped (done)" in log.getvalue() and "(1 run, 2 reused)" in log.getvalue()
+
+
+def test_cli_sweep_offers_the_batch_backend():
+    from isph_jax.cli import _parser
+
+    args = _parser().parse_args(["sweep", "s.toml", "--out", "o", "--backend", "batch"])
+    assert args.backend == "batch"
+    help_text = _parser()._subparsers._group_actions[0].choices["sweep"].format_help()
+    assert "fixed-step" in help_text and "GPU" in help_text
