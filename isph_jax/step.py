@@ -44,7 +44,7 @@ class StepConfig:
     neighbours: grid and capacities; turbulence: SPS term on; ppe_maxiter:
     CG iteration cap; paddle: the piston wavemaker's motion (``"exact"`` or
     ``"linear"``, see :mod:`isph_jax.wavemaker`), or None for no paddle;
-    porous: how the Ergun drag is weighted (``"local"`` or ``"indicator"``,
+    porous: how the Ergun drag is weighted (``"local"``, ``"indicator"`` or ``"interior"``,
     see :mod:`isph_jax.physics.resistance`), or None for a scene without a
     porous medium (no porosity, no drag compiled in).
     """

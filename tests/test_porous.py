@@ -187,8 +187,8 @@ def test_porous_still_water_runs_clean(porous_still_water):
     strict=True,
     reason="the water beside the block's faces does not come to rest: the two particle lattices "
     "(dp and dp/sqrt(Nw)) meet there and keep exchanging particles; measured after 1 s at dp = 0.01 m: "
-    "pressure RMS 7.7 % of rho g h0 inside the block and 9.1 % outside, RMS speed 0.149 m/s "
-    "(6.6 %, 4.6 %, 0.064 m/s with porous.drag_weight = local)",
+    "pressure RMS 4.3 % of rho g h0 inside the block and 4.6 % outside, RMS speed 0.114 m/s "
+    "(local: 4.2 %, 5.3 %, 0.081 m/s; interior: 6.7 %, 8.6 %, 0.201 m/s)",
 )
 def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porous_still_water):
     """Section 10: P = rho_w g (h0 - z) within 2 % RMS inside and outside the block after 1 s."""
@@ -283,3 +283,40 @@ def test_porous_layers_and_beaches_are_built_as_the_study_describes():
         inside = isph.scene.build.inside_polygon(layout.position, poly) & fluid
         # The water in the medium sits on the dp / sqrt(Nw) lattice: half the particles per area.
         assert inside.sum() > 0 and np.all(layout.position[inside, 1] < scene.geometry.still_depth)
+
+
+def test_interior_drag_is_zero_outside_the_face_full_inside_and_continuous_across(tank):
+    """drag_weight = interior: the Ergun drag acts only on particles whose centre is in the medium.
+
+    On a line through the block's left face (x = 0.2 m) at mid-depth, dp/40 apart.
+    The fill of the porous particles is 0.33 on the face (the first porous column
+    sits 0.73 dp inside it) and 1/2 at 0.4 dp inside, so every centre outside the
+    face has s < 1/2 and no drag, exactly, where the indicator weighting still
+    applies 3-33 % of it within a dp. From 2h inside, the fill ripples between
+    0.98 and 1 between lattice sites: the smoothstep weight is 0.995 - 1 there (asserted >= 0.99).
+    """
+    from isph_jax.physics.resistance import interior_weight
+
+    kp, h, dp = 3.02e-7, float(tank.params.h), float(tank.params.dp)
+    x = np.arange(0.2 - 3.0 * h, 0.2 + 4.0 * h, dp / 40.0)
+    nw = jnp.asarray(_porosity_at(tank, np.stack([x, np.full_like(x, 0.15)], axis=1)))
+    a_int, b_int = (np.asarray(c) for c in ergun_coefficients(nw, NW, kp, NU, "interior"))
+    a_ind, _ = (np.asarray(c) for c in ergun_coefficients(nw, NW, kp, NU, "indicator"))
+    a_loc, b_loc = (np.asarray(c) for c in ergun_coefficients(nw, NW, kp, NU, "local"))
+    outside, deep = x <= 0.2, x >= 0.2 + 2.0 * h
+    assert np.all(a_int[outside] == 0.0) and np.all(b_int[outside] == 0.0)
+    assert a_ind[np.argmin(np.abs(x - (0.2 - 0.5 * dp)))] > 0.05 * NU / kp  # what the indicator does there
+    assert np.all(a_int[deep] >= 0.99 * a_loc[deep]) and np.all(b_int[deep] >= 0.99 * b_loc[deep])
+    # Grows monotonically into the medium, up to h inside (fill 0.93; beyond, the lattice ripple).
+    assert np.all(np.diff(a_int[x <= 0.2 + h]) >= 0.0)
+    # No jump at the face: the weight is C1 in s (w' = 6 t (1 - t) / (1 - 1/2) <= 3) and s
+    # changes by at most 0.43 / dp (the fill's steepest slope, on the grid), so the drag changes
+    # by at most 3 * 0.43 / 40 = 3.2 % of its full value per step; "local" jumps by all of it.
+    full = NU / (kp * NW)
+    assert np.max(np.abs(np.diff(a_int))) < 0.035 * full
+    assert np.max(np.abs(np.diff(a_loc))) > 0.9 * NU / kp  # from 0 to nu / Kp where the support first touches
+    s = jnp.linspace(0.0, 1.0, 101)
+    w = np.asarray(interior_weight(s))
+    slope = np.asarray(jax.vmap(jax.grad(interior_weight))(s))
+    assert np.all(w[s <= 0.5] == 0.0) and w[-1] == 1.0 and np.all(np.diff(w) >= 0.0)
+    assert abs(slope[50]) < 1e-12 and abs(slope[-1]) < 1e-12  # C1 at both ends of the ramp

@@ -23,6 +23,41 @@ strength then jumps from 0 to about ``nu / Kp`` where the support first
 touches the medium, 2h outside the medium's surface. ``"indicator"`` multiplies
 both coefficients by the smooth indicator ``(1 - Nw_i) / (1 - Nw)``, 0 in clear
 water and 1 inside, so the drag grows continuously through the transition layer.
+
+Both act on water *outside* the medium. ``Nw_i`` comes from the kernel-smoothed
+fill of the porous particles, so it is below 1 up to 2h (3.4 dp at Nw = 0.49)
+above the beach face, where the drag is physically absent: it is the friction
+of the flow through the pores. A runup tongue one or two particle rows thick
+lies in that layer; at Kp = 1.21e-10 even the indicator's weight 0.004 at 2 dp
+above the face gives alpha ~ 30 1/s, and 0.2 at 0.5 dp gives ~2000 1/s, so the
+tongue is frozen on the face and the runup falls *below* the solid one, by the
+most on the least permeable beach.
+
+``"interior"`` applies the drag only where the particle centre is inside the
+medium. The centre is inside where the smoothed indicator ``s = (1 - Nw_i) /
+(1 - Nw)`` exceeds 1/2 (the fill of a continuous half-space at its surface),
+and the weight is the C1 smoothstep ``w = t^2 (3 - 2 t)``, ``t = (s - 1/2) / (1 -
+1/2)`` clipped to [0, 1]: exactly zero at ``s <= 1/2``. On the lattice the fill
+on the geometric face is lower, 0.35 - 0.44 on the steep beach at dp = 0.03 m
+(1/2 at 0.1 - 0.45 dp below it, at the top porous particles' row) and 0.33 on
+the still-water block's side (1/2 at 0.4 dp inside), so every centre outside
+the face has no drag. ``w`` is 1 at ``s = 1``, and continuous with
+a continuous slope in s, so a particle crossing the face sees no jump in the
+drag. Deep in the medium the fill ripples between 0.98 and 1 between lattice
+sites; there ``w >= 0.995``, so the terminal velocity of a uniform medium is
+unchanged to 0.5 %. The weight only scales ``alpha`` and ``beta`` (both stay
+>= 0), so the implicit update keeps its unconditional stability.
+
+Measured (steep beach, H/h0 = 0.25, dp = 0.03 m, profile start, 1.2 s; solid
+slope R/h0 = 0.299): ``"interior"`` lets the tongue run (0 drag on it, against
+a median 435 1/s with ``"indicator"`` at Kp = 1.21e-10), but overshoots the
+solid runup with no trend in Kp: R/h0 = 0.412, 0.446, 0.420 at Kp = 1.21e-10,
+3.02e-7, 1.21e-4 (``"indicator"``: 0.168 at 1.21e-10). Water slides on the
+drag-free top 0.3 dp of the medium, lower than on a solid face and without its
+wall, and freezes where it sinks below s = 1/2. It also leaves the porous
+still-water tank less still (pressure RMS 6.7 % inside / 8.6 % outside the
+block after 1 s, against 4.3 % / 4.6 % with ``"indicator"``), so it is not the
+default.
 """
 
 from __future__ import annotations
@@ -34,7 +69,16 @@ import jax.numpy as jnp
 FORCHHEIMER = 1.75 / math.sqrt(150.0)
 """Coefficient of the quadratic Ergun term, 1.75 / sqrt(150)."""
 
-SCALINGS = ("local", "indicator")
+SCALINGS = ("local", "indicator", "interior")
+
+INTERIOR_START = 0.5
+"""Smoothed indicator at which the ``"interior"`` drag starts: the fill of a continuous half-space at its surface."""
+
+
+def interior_weight(indicator) -> jnp.ndarray:
+    """C1 smoothstep of the indicator ``s`` from ``INTERIOR_START`` (0) to 1 (1), module docstring."""
+    t = jnp.clip((indicator - INTERIOR_START) / (1.0 - INTERIOR_START), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
 
 
 def ergun_coefficients(local_porosity, porosity, permeability, viscosity, scaling: str):
@@ -45,6 +89,8 @@ def ergun_coefficients(local_porosity, porosity, permeability, viscosity, scalin
         weight = (local_porosity < 1.0).astype(alpha.dtype)
     elif scaling == "indicator":
         weight = (1.0 - local_porosity) / (1.0 - porosity)
+    elif scaling == "interior":
+        weight = interior_weight((1.0 - local_porosity) / (1.0 - porosity))
     else:
         raise ValueError(f"scaling = {scaling!r}; allowed: {', '.join(SCALINGS)}")
     return weight * alpha, weight * beta
