@@ -30,21 +30,7 @@ import numpy as np
 import isph_jax  # noqa: F401  (float64)
 from isph_jax import differentiable as D
 from isph_jax.scene import load_scene
-
-STUDY_KP = [
-    1.21e-10,
-    1.88e-10,
-    7.54e-10,
-    1.21e-9,
-    3.02e-9,
-    3.02e-7,
-    1.21e-6,
-    2.71e-6,
-    4.82e-6,
-    7.54e-6,
-    3.02e-5,
-    1.21e-4,
-]
+from isph_jax.scene.schema import STUDY_PERMEABILITIES
 
 
 def scene_for(dp: float, dtype: str):
@@ -151,7 +137,7 @@ def main() -> None:
     results["memory"] = rows
 
     # vmapped batch against sequential runs.
-    kp = jnp.log(jnp.asarray(np.geomspace(STUDY_KP[0], STUDY_KP[-1], args.batch)))
+    kp = jnp.log(jnp.asarray(np.geomspace(STUDY_PERMEABILITIES[0], STUDY_PERMEABILITIES[-1], args.batch)))
 
     def member(lk):
         return D.simulate(run, base._replace(log_permeability=lk)).runup

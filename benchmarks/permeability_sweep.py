@@ -30,22 +30,9 @@ import numpy as np
 
 import isph_jax
 from isph_jax import SimulationError
+from isph_jax.scene.schema import STUDY_PERMEABILITIES
 
 RESULTS = Path(__file__).resolve().parent / "results"
-STUDY_KP = (
-    1.21e-10,
-    1.88e-10,
-    7.54e-10,
-    1.21e-9,
-    3.02e-9,
-    3.02e-7,
-    1.21e-6,
-    2.71e-6,
-    4.82e-6,
-    7.54e-6,
-    3.02e-5,
-    1.21e-4,
-)
 DEFAULT_SERIES = "beach:0.163,beach:0.25,layer:0.30,layer:0.45,layer:1.00"
 T_END = 4.5
 
@@ -138,7 +125,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dp", type=float, default=0.02)
     ap.add_argument("--series", default=DEFAULT_SERIES)
-    ap.add_argument("--kp", default=",".join(f"{k:g}" for k in STUDY_KP))
+    ap.add_argument("--kp", default=",".join(f"{k:g}" for k in STUDY_PERMEABILITIES))
     ap.add_argument("--resume", action="store_true")
     args = ap.parse_args(argv)
     kps = [float(k) for k in args.kp.split(",")]

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from isph_jax import simulate
+from isph_jax.scene.schema import STUDY_PERMEABILITIES
 from isph_jax.state import Flag
 from isph_jax.sweep import SweepError, load_sweep, run_sweep
 
@@ -52,20 +53,7 @@ def table(out: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-STUDY_KP = [
-    1.21e-10,
-    1.88e-10,
-    7.54e-10,
-    1.21e-9,
-    3.02e-9,
-    3.02e-7,
-    1.21e-6,
-    2.71e-6,
-    4.82e-6,
-    7.54e-6,
-    3.02e-5,
-    1.21e-4,
-]
+STUDY_KP = list(STUDY_PERMEABILITIES)
 
 
 class FakeResult:

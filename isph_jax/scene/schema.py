@@ -957,6 +957,22 @@ RMS speed 0.013 m/s at theta = 0.95 and 0.0011 m/s at theta = 0.9."""
 PERMEABILITY_RANGE = Range(1.0e-12, 1.0e-2)
 """Permeabilities a scene accepts [m^2]; the study spans 1.21e-10 .. 1.21e-4."""
 
+STUDY_PERMEABILITIES = (
+    1.21e-10,
+    1.88e-10,
+    7.54e-10,
+    1.21e-9,
+    3.02e-9,
+    3.02e-7,
+    1.21e-6,
+    2.71e-6,
+    4.82e-6,
+    7.54e-6,
+    3.02e-5,
+    1.21e-4,
+)
+"""The permeability series of the study [m^2] (PHYSICS.md section 9)."""
+
 
 def _porous_fields(permeability: float, grain_diameter: float = 0.0, flume: bool = False) -> tuple[Field, ...]:
     """The ``[porous]`` section (PHYSICS.md sections 3, 4): one medium for all porous regions of a scene."""
