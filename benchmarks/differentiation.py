@@ -91,7 +91,7 @@ def main() -> None:
         jf = jax.jit(fn)
         values[name] = jax.tree_util.tree_map(float, _common.block(jf(lk0)))
         timed[name] = _common.time_calls(lambda jf=jf: _common.block(jf(lk0)), repeats=args.repeats, warmup=0)
-    out = D.check(run, jax.jit(lambda lk: D.simulate(run, base._replace(log_permeability=lk)))(lk0))
+    out = D.check(run, D.simulate(run, base._replace(log_permeability=lk0)))
     t_fwd = timed["forward"]["median_ms"]
     results["timing"] = {
         "particles": n,

@@ -460,10 +460,9 @@ def invert_permeability(
     x0 = float(controls.log_permeability if log_permeability0 is None else log_permeability0)
     if not lo <= x0 <= hi:
         raise ValueError(f"log_permeability0 = {x0:g} is outside [{lo:.4g}, {hi:.4g}] (Kp {PERMEABILITY_RANGE} m^2)")
-    exponent = jax.jit(lambda c: local_exponent(run, c, smooth))
 
     def runup_and_slope(x):
-        r, k2, out = exponent(controls._replace(log_permeability=jnp.asarray(x)))
+        r, k2, out = local_exponent(run, controls._replace(log_permeability=jnp.asarray(x)), smooth)
         check(run, out)
         return float(r), float(k2 * r)
 

@@ -57,6 +57,7 @@ Reverse mode stores the carry at chunk boundaries and recomputes each chunk
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -146,6 +147,35 @@ class FixedRun:
     def t_end(self) -> float:
         return self.n_steps * self.dt
 
+    @property
+    def structure(self) -> Structure:
+        """What shapes the compiled program (hashable): runs of equal structure share one compilation."""
+        return Structure(
+            config=self.config,
+            n_steps=self.n_steps,
+            dt=self.dt,
+            chunk=self.chunk,
+            beach=self.beach,
+            temperature=self.temperature,
+            dp=float(self.scene.numerics.dp),
+            h=float(smoothing_length(self.scene)),
+            name=self.scene.name,
+        )
+
+
+class Structure(NamedTuple):
+    """The static part of a :class:`FixedRun` (the jit cache key of :func:`simulate`)."""
+
+    config: StepConfig
+    n_steps: int
+    dt: float
+    chunk: int
+    beach: Beach | None
+    temperature: float
+    dp: float
+    h: float
+    name: str
+
 
 def prepare_run(
     scene: Scene,
@@ -212,15 +242,14 @@ def controls_of(scene: Scene) -> Controls:
     )
 
 
-def params_with(run: FixedRun, controls: Controls) -> Params:
-    """The run's params with the controls' values (cast to the params' dtype).
+def params_with(structure: Structure, params: Params, controls: Controls) -> Params:
+    """``params`` with the controls' values (cast to the params' dtype).
 
     Raises ValueError (at trace time) for a control the run cannot vary.
     """
-    params = run.params
     dtype = params.h.dtype
-    porous = run.config.porous is not None
-    paddle = run.config.paddle is not None
+    porous = structure.config.porous is not None
+    paddle = structure.config.paddle is not None
     for name, allowed, why in (
         ("log_permeability", porous, "the scene has no porous medium"),
         ("porosity", porous, "the scene has no porous medium"),
@@ -232,7 +261,7 @@ def params_with(run: FixedRun, controls: Controls) -> Params:
         ),
     ):
         if getattr(controls, name) is not None and not allowed:
-            raise ValueError(f"controls.{name} must be None for {run.scene.name}: {why}")
+            raise ValueError(f"controls.{name} must be None for {structure.name}: {why}")
 
     def a(x):
         return jnp.asarray(x).astype(dtype)
@@ -260,34 +289,41 @@ FLOOR = -1.0e3
 """Elevation [m] standing in for "no candidate" (finite, so that no gradient meets an infinity)."""
 
 
-def beach_candidates(run: FixedRun, r, idx, fluid) -> jnp.ndarray:
+def beach_candidates(structure: Structure, r, idx, fluid) -> jnp.ndarray:
     """``[n]`` bool: fluid particles on the beach face that belong to the water body (no gradient)."""
-    b = run.beach
+    b = structure.beach
     r = jax.lax.stop_gradient(r)
     n = r.shape[0]
     s = math.hypot(1.0, b.slope_cot)
     distance = (b.slope_cot * r[:, 1] - (r[:, 0] - b.toe_x)) / s
     x = r[:, 0]
-    dp = float(run.scene.numerics.dp)
-    on_face = fluid & (x >= b.toe_x) & (x <= b.end_x) & (distance <= RUNUP_BAND_DP * dp)
+    on_face = fluid & (x >= b.toe_x) & (x <= b.end_x) & (distance <= RUNUP_BAND_DP * structure.dp)
     valid = idx < n
     dx = r[:, None, :] - gather(r, idx)
-    cutoff = SUPPORT * float(smoothing_length(run.scene))
+    cutoff = SUPPORT * structure.h
     near = valid & gather(fluid, idx) & (jnp.sum(dx * dx, axis=-1) < cutoff**2)
     count = jnp.sum(near, axis=1) - 1  # self excluded
     return on_face & (count >= MIN_FLUID_NEIGHBOURS)
 
 
 def simulate(run: FixedRun, controls: Controls) -> RunOutput:
-    """The whole run as a pure function of ``controls`` (jit, vmap, jvp, grad; module docstring)."""
-    step = make_step(run.config)
-    particles = run.particles
-    params = params_with(run, controls)
-    dtype = run.state.position.dtype
-    dt = jnp.asarray(run.dt, dtype)
+    """The whole run as a pure function of ``controls`` (jit, vmap, jvp, grad; module docstring).
+
+    Jitted with the run's :attr:`~FixedRun.structure` static and its arrays as
+    arguments, so runs of one structure (a sweep over a number) compile once.
+    """
+    return _simulate(run.structure, run.particles, run.params, run.state, controls)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _simulate(structure: Structure, particles: Particles, params: Params, state: State, controls: Controls):
+    step = make_step(structure.config)
+    params = params_with(structure, params, controls)
+    dtype = state.position.dtype
+    dt = jnp.asarray(structure.dt, dtype)
     fluid = particles.fluid
     h0 = params.still_depth
-    tau = jnp.asarray(run.temperature, dtype)
+    tau = jnp.asarray(structure.temperature, dtype)
 
     def one(carry: _Carry, _):
         st = carry.state
@@ -301,8 +337,8 @@ def simulate(run: FixedRun, controls: Controls) -> RunOutput:
             max_residual=jnp.maximum(carry.max_residual, info.residual),
             dt_ratio=jnp.maximum(carry.dt_ratio, dt / info.dt_next),
         )
-        if run.beach is not None:
-            candidates = beach_candidates(run, new.position, info.neighbours, fluid)
+        if structure.beach is not None:
+            candidates = beach_candidates(structure, new.position, info.neighbours, fluid)
             z = jnp.where(candidates, new.position[:, 1] - h0, FLOOR)
             top = jnp.max(z)
             higher = top > out.runup
@@ -316,19 +352,19 @@ def simulate(run: FixedRun, controls: Controls) -> RunOutput:
 
     @jax.checkpoint
     def chunk(carry, _):
-        return jax.lax.scan(one, carry, None, length=run.chunk)[0], None
+        return jax.lax.scan(one, carry, None, length=structure.chunk)[0], None
 
     start = _Carry(
-        state=run.state._replace(dt=dt),
+        state=state._replace(dt=dt),
         runup=jnp.asarray(FLOOR, dtype),
         runup_step=jnp.asarray(-1, jnp.int32),
-        soft=jnp.asarray(FLOOR / run.temperature, dtype),
+        soft=jnp.asarray(FLOOR / structure.temperature, dtype),
         flags=jnp.asarray(0, jnp.int32),
         first_failure=jnp.asarray(-1, jnp.int32),
         max_residual=jnp.asarray(0.0, dtype),
         dt_ratio=jnp.asarray(0.0, dtype),
     )
-    end, _ = jax.lax.scan(chunk, start, None, length=run.n_steps // run.chunk)
+    end, _ = jax.lax.scan(chunk, start, None, length=structure.n_steps // structure.chunk)
     u = jnp.where(fluid[:, None], end.state.velocity, 0.0)
     return RunOutput(
         runup=end.runup,
@@ -355,7 +391,15 @@ def simulate_batch(run: FixedRun, controls: Controls) -> RunOutput:
     sizes = {jnp.shape(x)[0] for x, a in zip(controls, axes, strict=True) if a == 0}
     if len(sizes) != 1:
         raise ValueError(f"simulate_batch needs at least one batched control, all of one length; got lengths {sizes}")
-    return jax.vmap(lambda c: simulate(run, c), in_axes=(axes,))(controls)
+    return _simulate_batch(run.structure, axes, run.particles, run.params, run.state, controls)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _simulate_batch(structure: Structure, axes: Controls, particles, params, state, controls):
+    def one(c):
+        return _simulate(structure, particles, params, state, c)
+
+    return jax.vmap(one, in_axes=(axes,))(controls)
 
 
 def simulate_runup(run: FixedRun, controls: Controls) -> jnp.ndarray:
@@ -403,14 +447,20 @@ def check(run: FixedRun, out: RunOutput) -> RunOutput:
 
 
 def local_exponent(run: FixedRun, controls: Controls, smooth: bool = False):
-    """``(R, k2)`` with ``k2 = d ln R / d ln Kp`` from one forward-mode pass (``jax.jvp``).
+    """``(R, k2, out)`` with ``k2 = d ln R / d ln Kp`` from one forward-mode pass (``jax.jvp``).
 
-    ``R`` is the runup (``smooth``: the smooth runup); the local exponent of the
-    permeable runup law ``R = k1 Rs (Kp / h0^2)^k2`` at this ``Kp``.
+    ``R`` is the runup (``smooth``: the smooth runup); ``k2`` the local exponent
+    of the permeable runup law ``R = k1 Rs (Kp / h0^2)^k2`` at this ``Kp``;
+    ``out`` the run's :class:`RunOutput` (for :func:`check`). Compiled once per
+    run structure.
     """
+    return _local_exponent(run.structure, bool(smooth), run.particles, run.params, run.state, controls)
 
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _local_exponent(structure: Structure, smooth: bool, particles, params, state, controls):
     def runup(log_kp):
-        out = simulate(run, controls._replace(log_permeability=log_kp))
+        out = _simulate(structure, particles, params, state, controls._replace(log_permeability=log_kp))
         return out.smooth_runup if smooth else out.runup, out
 
     lk = jnp.asarray(controls.log_permeability, jnp.float64)

@@ -274,7 +274,6 @@ def test_invert_permeability_through_the_simulator():
     identified to within that scale: the test asserts the runup match and a Kp
     within a factor of 2.
     """
-    import jax
     import jax.numpy as jnp
 
     from isph_jax import differentiable as D
@@ -288,7 +287,7 @@ def test_invert_permeability_through_the_simulator():
     )
     run = D.prepare_run(scene, t_end=0.3, dt=1e-3)
     base = D.controls_of(scene)
-    observed = float(jax.jit(lambda c: D.simulate(run, c).runup)(base._replace(log_permeability=jnp.log(1e-5))))
+    observed = float(D.simulate(run, base._replace(log_permeability=jnp.log(1e-5))).runup)
     fit = invert_permeability(run, base, observed)
     assert fit.converged
     assert abs(np.log(fit.runup / observed)) <= 1e-3

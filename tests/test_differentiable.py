@@ -52,7 +52,7 @@ def flume():
     base = D.controls_of(scene)
     f = _outputs(run, base)
     x0 = jnp.stack([base.log_permeability, base.height_ratio])
-    y, out = jax.jit(f)(x0)
+    y, out = f(x0)
     D.check(run, out)
     jac = np.asarray(jax.jit(jax.jacfwd(lambda x: f(x)[0]))(x0))
     return run, base, f, x0, np.asarray(y), jac
@@ -61,8 +61,7 @@ def flume():
 def _central(f, x0, k, eps):
     e = np.zeros(len(x0))
     e[k] = eps
-    g = jax.jit(lambda x: f(x)[0])
-    return (np.asarray(g(x0 + e)) - np.asarray(g(x0 - e))) / (2 * eps)
+    return (np.asarray(f(x0 + e)[0]) - np.asarray(f(x0 - e)[0])) / (2 * eps)
 
 
 def test_run_is_a_clean_runup(flume):
@@ -120,7 +119,7 @@ def test_porosity_derivative_over_a_short_run():
 
     nw = base.porosity
     _, tangent = jax.jit(lambda x: jax.jvp(energy, (x,), (jnp.ones_like(x),)))(nw)
-    e = jax.jit(energy)
+    e = energy
     fd = [(float(e(nw + eps)) - float(e(nw - eps))) / (2 * eps) for eps in (3e-8, 1e-7)]
     np.testing.assert_allclose(fd[0], fd[1], rtol=1e-5)
     np.testing.assert_allclose(float(tangent), fd[0], rtol=RTOL)
@@ -139,9 +138,9 @@ def test_vmap_over_permeability_equals_separate_runs():
         return o.smooth_runup, o.kinetic_energy, o.state.position, o.flags
 
     batched = jax.jit(jax.vmap(one))(log_kp)
-    series = jax.jit(lambda c: D.simulate_batch(run, c))(base._replace(log_permeability=log_kp))
+    series = D.simulate_batch(run, base._replace(log_permeability=log_kp))
     np.testing.assert_allclose(np.asarray(series.kinetic_energy), np.asarray(batched[1]), rtol=1e-12)
-    single = jax.jit(one)
+    single = one
     for k, lk in enumerate(log_kp):
         alone = single(lk)
         assert int(alone[3]) == 0 and int(batched[3][k]) == 0
@@ -193,7 +192,7 @@ def test_controls_the_run_cannot_vary_are_rejected():
 def test_check_reports_a_step_above_the_natural_one():
     scene = load_scene("steep-porous-beach", SHORT_FLUME)
     run = D.prepare_run(scene, t_end=0.02, dt=1e-2)
-    out = jax.jit(lambda c: D.simulate(run, c))(D.controls_of(scene))
+    out = D.simulate(run, D.controls_of(scene))
     with pytest.raises(SimulationError, match=r"fixed step dt = 0.01 s is .* times the natural"):
         D.check(run, out)
 
@@ -201,6 +200,6 @@ def test_check_reports_a_step_above_the_natural_one():
 def test_check_reports_neighbour_overflow():
     scene = load_scene("steep-porous-beach", {**SHORT_FLUME, "numerics.neighbour_capacity": 8})
     run = D.prepare_run(scene, t_end=0.002, dt=1e-3)
-    out = jax.jit(lambda c: D.simulate(run, c))(D.controls_of(scene))
+    out = D.simulate(run, D.controls_of(scene))
     with pytest.raises(SimulationError, match=r"neighbour list overflow.*set numerics.neighbour_capacity above 8"):
         D.check(run, out)
