@@ -6,10 +6,9 @@ size) on the host; :func:`simulate` is then a pure function of
 :class:`Controls` (``ln Kp``, ``H/h0``, ``Nw``, ``theta``)::
 
     run = prepare_run(scene, t_end=0.6)
-    out = jax.jit(lambda c: simulate(run, c))(controls_of(scene))
-    check(run, out)                     # raises SimulationError on any failure flag
-    dR = jax.jvp(lambda lk: simulate(run, controls_of(scene)._replace(log_permeability=lk)).runup,
-                 (lk0,), (1.0,))[1]     # d R / d ln Kp, one forward pass
+    out = check(run, simulate(run, controls_of(scene)))   # jitted; raises SimulationError on a failure flag
+    R, k2, _ = local_exponent(run, controls_of(scene))    # k2 = d ln R / d ln Kp, one forward pass
+    dR = jax.grad(lambda lk: simulate(run, controls_of(scene)._replace(log_permeability=lk)).runup)(lk0)
 
 What differs from :func:`isph_jax.simulate.run`
 -----------------------------------------------
@@ -46,7 +45,8 @@ The maximum in the runup has two derivatives:
   maximiser does not change under the perturbation.
 - ``smooth_runup``: ``tau ln sum_{steps, particles} exp((z - h0) / tau)``,
   a soft maximum over every candidate of every step with temperature ``tau``
-  [m] (``temperature``); smooth everywhere, above ``runup`` by at most
+  [m] (``temperature``); smooth in every candidate's elevation (which
+  particles are candidates stays a selection), above ``runup`` by at most
   ``tau ln(number of candidates)``, and equal to it as ``tau -> 0``.
 
 Reverse mode stores the carry at chunk boundaries and recomputes each chunk
