@@ -8,8 +8,14 @@ Layout of an output directory ``DIR``:
   ``kind [n]`` int8 (0 fluid, 1 wall, 2 dummy, 3 porous) and
   ``free_surface [n]`` bool.
 - ``DIR/frames/NNNNNN.h5``: the data of each frame. ``/frames/NNNNNN`` in
-  ``particles.h5`` is an HDF5 external link to it, which h5py, h5dump and
-  ParaView's readers follow transparently.
+  ``particles.h5`` is an HDF5 external link to it, which h5py and h5dump
+  follow transparently. ``free_surface`` is stored as uint8 (0/1), which
+  every HDF5 reader understands (h5py's bool is an HDF5 enum);
+  :meth:`RunOutput.frame` returns it as bool.
+- ``DIR/particles.xdmf``: XDMF 3 describing every frame as a polyvertex
+  grid (2-D geometry ``XY``) over the frame files' datasets, a temporal
+  collection that ParaView (``Xdmf3ReaderS``) opens as a time series with
+  pressure, velocity, kind and the free-surface flag; no data is copied.
 - ``DIR/summary.json``; for flumes ``DIR/runup.csv`` (time, runup) and
   ``DIR/gauges.csv`` (time, surface elevation at each gauge).
 
@@ -74,29 +80,81 @@ class RunWriter:
         self.directory = Path(directory)
         (self.directory / "frames").mkdir(parents=True, exist_ok=True)
         self.scene_toml = scene_toml
-        self.frames: list[tuple[str, float]] = []
+        self.frames: list[tuple[str, float, dict]] = []
 
     def write_frame(self, index: int, frame) -> None:
         """Write one frame (an object with ``time`` and the fields of :data:`FRAME_FIELDS`)."""
         name = frame_name(index)
+        arrays = {key: np.asarray(getattr(frame, key)) for key in FRAME_FIELDS}
+        arrays["free_surface"] = arrays["free_surface"].astype(np.uint8)
         with atomic_path(self.directory / "frames" / f"{name}.h5") as tmp:
             with h5py.File(tmp, "w") as f:
                 f.attrs["time"] = float(frame.time)
-                for key in FRAME_FIELDS:
-                    f.create_dataset(key, data=np.asarray(getattr(frame, key)))
-        self.frames = [fr for fr in self.frames if fr[0] != name] + [(name, float(frame.time))]
+                for key, value in arrays.items():
+                    f.create_dataset(key, data=value)
+        shapes = {key: (value.shape, value.dtype) for key, value in arrays.items()}
+        self.frames = [fr for fr in self.frames if fr[0] != name] + [(name, float(frame.time), shapes)]
         self._write_index()
+        self._write_xdmf()
 
     def _write_index(self) -> None:
         with atomic_path(self.directory / "particles.h5") as tmp:
             with h5py.File(tmp, "w") as f:
                 f.attrs["scene"] = self.scene_toml
                 group = f.create_group("frames")
-                for name, _ in self.frames:
+                for name, _, _ in self.frames:
                     group[name] = h5py.ExternalLink(f"frames/{name}.h5", "/")
+
+    def _write_xdmf(self) -> None:
+        with atomic_path(self.directory / "particles.xdmf") as tmp:
+            tmp.write_text(xdmf_text(self.frames))
 
     def write_summary(self, summary: dict) -> None:
         write_json(self.directory / "summary.json", summary)
+
+
+XDMF_ATTRIBUTES = (("pressure", "Scalar"), ("velocity", "Vector"), ("kind", "Scalar"), ("free_surface", "Scalar"))
+"""Frame datasets described as XDMF attributes (position is the geometry)."""
+
+
+def _xdmf_item(path: str, shape: tuple[int, ...], dtype: np.dtype) -> str:
+    kind = {"f": "Float", "i": "Int", "u": "UInt"}[dtype.kind]
+    if dtype.itemsize == 1:
+        kind = "Char" if dtype.kind == "i" else "UChar"
+    dims = " ".join(str(d) for d in shape)
+    return (
+        f'<DataItem Dimensions="{dims}" NumberType="{kind}" Precision="{dtype.itemsize}" Format="HDF">{path}</DataItem>'
+    )
+
+
+def xdmf_text(frames) -> str:
+    """XDMF 3 of ``frames`` (``(name, time, {field: (shape, dtype)})``): a temporal collection of polyvertex grids."""
+    lines = [
+        '<?xml version="1.0" ?>',
+        '<Xdmf Version="3.0">',
+        "  <Domain>",
+        '    <Grid Name="particles" GridType="Collection" CollectionType="Temporal">',
+    ]
+    for name, time, shapes in frames:
+        source = f"frames/{name}.h5"
+        n = shapes["position"][0][0]
+        lines += [
+            f'      <Grid Name="frame {name}" GridType="Uniform">',
+            f'        <Time Value="{time:.17g}"/>',
+            f'        <Topology TopologyType="Polyvertex" NumberOfElements="{n}" NodesPerElement="1"/>',
+            '        <Geometry GeometryType="XY">',
+            "          " + _xdmf_item(f"{source}:/position", *shapes["position"]),
+            "        </Geometry>",
+        ]
+        for key, kind in XDMF_ATTRIBUTES:
+            lines += [
+                f'        <Attribute Name="{key}" AttributeType="{kind}" Center="Node">',
+                "          " + _xdmf_item(f"{source}:/{key}", *shapes[key]),
+                "        </Attribute>",
+            ]
+        lines.append("      </Grid>")
+    lines += ["    </Grid>", "  </Domain>", "</Xdmf>", ""]
+    return "\n".join(lines)
 
 
 @dataclass
@@ -118,6 +176,7 @@ class RunOutput:
         with h5py.File(self.directory / "particles.h5", "r") as f:
             g = f["frames"][name]
             out = {key: g[key][...] for key in FRAME_FIELDS}
+            out["free_surface"] = out["free_surface"].astype(bool)
             out["time"] = float(g.attrs["time"])
         return out
 

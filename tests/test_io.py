@@ -33,9 +33,11 @@ def test_frames_and_summary_round_trip(tmp_path):
         assert f.attrs["scene"] == 'scene = "still-water"\n'
         g = f["frames/000001"]
         assert g.attrs["time"] == pytest.approx(0.1)
-        assert g["position"].shape == (5, 2) and g["kind"].dtype == np.int8 and g["free_surface"].dtype == bool
+        assert g["position"].shape == (5, 2) and g["kind"].dtype == np.int8 and g["free_surface"].dtype == np.uint8
     run = read_run(tmp_path)
     assert len(run) == 2 and run.summary["steps"] == 3
+    assert run.frame(0)["free_surface"].dtype == bool
+    np.testing.assert_array_equal(run.frame(0)["free_surface"], frames[0].free_surface)
     np.testing.assert_array_equal(run.frame(1)["pressure"], frames[1].pressure)
     # Links are resolved relative to the file, not the working directory.
     cwd = os.getcwd()
@@ -44,6 +46,36 @@ def test_frames_and_summary_round_trip(tmp_path):
         np.testing.assert_array_equal(read_run(tmp_path).frame(0)["velocity"], frames[0].velocity)
     finally:
         os.chdir(cwd)
+
+
+def test_xdmf_describes_every_frame_over_the_hdf5_datasets(tmp_path):
+    """particles.xdmf parses; each grid's time is its frame's, and every dataset it names exists with its shape and type."""
+    import xml.etree.ElementTree as ET
+
+    w = RunWriter(tmp_path, 'scene = "still-water"\n')
+    frames = [_frame(0.0), _frame(0.1), _frame(0.25)]
+    for i, fr in enumerate(frames):
+        w.write_frame(i, fr)
+    root = ET.parse(tmp_path / "particles.xdmf").getroot()
+    collection = root.find("Domain/Grid")
+    assert collection.get("CollectionType") == "Temporal"
+    grids = collection.findall("Grid")
+    assert [float(g.find("Time").get("Value")) for g in grids] == [fr.time for fr in frames]
+    types = {("Float", 8): np.float64, ("Char", 1): np.int8, ("UChar", 1): np.uint8}
+    for grid, frame in zip(grids, frames, strict=True):
+        topology = grid.find("Topology")
+        assert topology.get("TopologyType") == "Polyvertex" and int(topology.get("NumberOfElements")) == 5
+        assert grid.find("Geometry").get("GeometryType") == "XY"
+        items = {"position": grid.find("Geometry/DataItem")}
+        items |= {a.get("Name"): a.find("DataItem") for a in grid.findall("Attribute")}
+        assert set(items) == {"position", "velocity", "pressure", "kind", "free_surface"}
+        for key, item in items.items():
+            file, path = item.text.split(":")
+            with h5py.File(tmp_path / file, "r") as f:
+                data = f[path][...]
+            assert tuple(int(d) for d in item.get("Dimensions").split()) == data.shape
+            assert types[(item.get("NumberType"), int(item.get("Precision")))] == data.dtype
+            np.testing.assert_array_equal(data, np.asarray(getattr(frame, key)).astype(data.dtype))
 
 
 def test_interrupted_write_leaves_previous_file_intact(tmp_path):
