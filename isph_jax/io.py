@@ -5,8 +5,9 @@ Layout of an output directory ``DIR``:
 - ``DIR/particles.h5``: root attribute ``scene`` (the resolved scene as TOML)
   and a group ``/frames/NNNNNN`` per output frame with attribute ``time`` and
   datasets ``position [n,2]``, ``velocity [n,2]``, ``pressure [n]``,
-  ``kind [n]`` int8 (0 fluid, 1 wall, 2 dummy, 3 porous) and
-  ``free_surface [n]`` bool.
+  ``kind [n]`` int8 (0 fluid, 1 wall, 2 dummy, 3 porous),
+  ``free_surface [n]`` and, in scenes with a porous medium, ``porosity [n]``
+  (the apparent porosity Nw_i, 1 in clear water and for the boundary).
 - ``DIR/frames/NNNNNN.h5``: the data of each frame. ``/frames/NNNNNN`` in
   ``particles.h5`` is an HDF5 external link to it, which h5py and h5dump
   follow transparently. ``free_surface`` is stored as uint8 (0/1), which
@@ -15,7 +16,8 @@ Layout of an output directory ``DIR``:
 - ``DIR/particles.xdmf``: XDMF 3 describing every frame as a polyvertex
   grid (2-D geometry ``XY``) over the frame files' datasets, a temporal
   collection that ParaView (``Xdmf3ReaderS``) opens as a time series with
-  pressure, velocity, kind and the free-surface flag; no data is copied.
+  pressure, velocity, kind, the free-surface flag and the porosity; no data
+  is copied.
 - ``DIR/summary.json``; for flumes ``DIR/runup.csv`` (time, runup) and
   ``DIR/gauges.csv`` (time, surface elevation at each gauge).
 
@@ -86,6 +88,8 @@ class RunWriter:
         """Write one frame (an object with ``time`` and the fields of :data:`FRAME_FIELDS`)."""
         name = frame_name(index)
         arrays = {key: np.asarray(getattr(frame, key)) for key in FRAME_FIELDS}
+        if getattr(frame, "porosity", None) is not None:
+            arrays["porosity"] = np.asarray(frame.porosity)
         arrays["free_surface"] = arrays["free_surface"].astype(np.uint8)
         with atomic_path(self.directory / "frames" / f"{name}.h5") as tmp:
             with h5py.File(tmp, "w") as f:
@@ -113,8 +117,14 @@ class RunWriter:
         write_json(self.directory / "summary.json", summary)
 
 
-XDMF_ATTRIBUTES = (("pressure", "Scalar"), ("velocity", "Vector"), ("kind", "Scalar"), ("free_surface", "Scalar"))
-"""Frame datasets described as XDMF attributes (position is the geometry)."""
+XDMF_ATTRIBUTES = (
+    ("pressure", "Scalar"),
+    ("velocity", "Vector"),
+    ("kind", "Scalar"),
+    ("free_surface", "Scalar"),
+    ("porosity", "Scalar"),
+)
+"""Frame datasets described as XDMF attributes where the frame has them (position is the geometry)."""
 
 
 def _xdmf_item(path: str, shape: tuple[int, ...], dtype: np.dtype) -> str:
@@ -147,6 +157,8 @@ def xdmf_text(frames) -> str:
             "        </Geometry>",
         ]
         for key, kind in XDMF_ATTRIBUTES:
+            if key not in shapes:
+                continue
             lines += [
                 f'        <Attribute Name="{key}" AttributeType="{kind}" Center="Node">',
                 "          " + _xdmf_item(f"{source}:/{key}", *shapes[key]),
@@ -177,6 +189,8 @@ class RunOutput:
             g = f["frames"][name]
             out = {key: g[key][...] for key in FRAME_FIELDS}
             out["free_surface"] = out["free_surface"].astype(bool)
+            if "porosity" in g:
+                out["porosity"] = g["porosity"][...]
             out["time"] = float(g.attrs["time"])
         return out
 

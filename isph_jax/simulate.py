@@ -33,7 +33,7 @@ from .physics.porosity import Medium
 from .scene import Scene, scene_to_toml, smoothing_length
 from .scene.build import Layout, build_layout, lattice_fill
 from .scene.schema import permeability_of
-from .state import Flag, Params, Particles, State, describe_flags
+from .state import Flag, Kind, Params, Particles, State, describe_flags
 from .step import StepConfig, make_step
 
 
@@ -46,7 +46,11 @@ class SimulationError(RuntimeError):
 
 
 class Frame(NamedTuple):
-    """One output frame (host arrays): time [s] and the per-particle fields."""
+    """One output frame (host arrays): time [s] and the per-particle fields.
+
+    porosity: the apparent porosity Nw_i of every particle (1 in clear water
+    and for the boundary), only in scenes with a porous medium, else None.
+    """
 
     time: float
     position: np.ndarray
@@ -54,6 +58,7 @@ class Frame(NamedTuple):
     pressure: np.ndarray
     kind: np.ndarray
     free_surface: np.ndarray
+    porosity: np.ndarray | None = None
 
 
 @dataclass
@@ -280,15 +285,21 @@ def compiled_advance(config: StepConfig, state: State, particles: Particles, par
     return _COMPILED[key], _time.perf_counter() - t0
 
 
-def frame_of(state: State, particles: Particles) -> Frame:
-    """Host copy of the output fields of ``state``."""
+def frame_of(state: State, particles: Particles, medium: porosity.HostMedium | None = None) -> Frame:
+    """Host copy of the output fields of ``state`` (with the porosity field where ``medium`` is given)."""
+    position = np.asarray(state.position)
+    kind = np.asarray(particles.kind, dtype=np.int8)
+    nw = None
+    if medium is not None:
+        nw = np.where(kind == Kind.FLUID, medium.porosity(position), 1.0)
     return Frame(
         time=float(state.time),
-        position=np.asarray(state.position),
+        position=position,
         velocity=np.asarray(state.velocity),
         pressure=np.asarray(state.pressure),
-        kind=np.asarray(particles.kind, dtype=np.int8),
+        kind=kind,
         free_surface=np.asarray(state.free_surface, dtype=bool),
+        porosity=nw,
     )
 
 
@@ -350,9 +361,10 @@ def run(
     frames: list[Frame] = []
     state, particles, params, config = sim.state, sim.particles, sim.params, sim.config
     probes = wave_probes(scene, sim.layout, sim.particles.medium)
+    medium = host_medium(scene, sim.particles.medium)
 
     def emit(st, index):
-        fr = frame_of(st, particles)
+        fr = frame_of(st, particles, medium)
         if keep_frames:
             frames.append(fr)
         if probes is not None:

@@ -78,6 +78,18 @@ def test_xdmf_describes_every_frame_over_the_hdf5_datasets(tmp_path):
             np.testing.assert_array_equal(data, np.asarray(getattr(frame, key)).astype(data.dtype))
 
 
+def test_porosity_field_round_trips_and_enters_the_xdmf(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    w = RunWriter(tmp_path, 'scene = "porous-still-water"\n')
+    frame = _frame(0.0)._replace(porosity=np.array([1.0, 0.49, 0.7, 1.0, 1.0]))
+    w.write_frame(0, frame)
+    np.testing.assert_array_equal(read_run(tmp_path).frame(0)["porosity"], frame.porosity)
+    grid = ET.parse(tmp_path / "particles.xdmf").getroot().find("Domain/Grid/Grid")
+    item = next(a for a in grid.findall("Attribute") if a.get("Name") == "porosity").find("DataItem")
+    assert item.text == "frames/000000.h5:/porosity" and item.get("Dimensions") == "5"
+
+
 def test_interrupted_write_leaves_previous_file_intact(tmp_path):
     target = tmp_path / "summary.json"
     target.write_text(json.dumps({"status": "ok"}))

@@ -168,6 +168,24 @@ def porous_still_water():
     return scene, isph.run(scene)
 
 
+def test_frames_carry_the_porosity_field(porous_still_water):
+    """Output frames of a porous scene hold Nw_i: Nw deep in the block, 1 beyond 2h from it and for the boundary."""
+    scene, result = porous_still_water
+    frame = result.frames[0]
+    g, h, nw = scene.geometry, isph.scene.smoothing_length(scene), scene.porous.porosity
+    x0, x1 = g.block_start, g.block_start + g.block_width
+    fluid = frame.kind == Kind.FLUID
+    x, z = frame.position[:, 0], frame.position[:, 1]
+    deep = fluid & (x > x0 + 2 * h) & (x < x1 - 2 * h) & (z > 2 * h) & (z < g.water_depth - 2 * h)
+    clear = fluid & ((x < x0 - 2 * h) | (x > x1 + 2 * h))
+    assert deep.sum() > 50 and clear.sum() > 50
+    # The fill ripples down to 0.98 between lattice sites, and its grid interpolation is good to 5e-3
+    # (test_interpolated_fill_matches_the_direct_sum_over_porous_particles): Nw_i within 2.5 % of (1 - Nw).
+    np.testing.assert_allclose(frame.porosity[deep], nw, rtol=0, atol=0.025 * (1.0 - nw))
+    np.testing.assert_array_equal(frame.porosity[clear], 1.0)
+    np.testing.assert_array_equal(frame.porosity[~fluid], 1.0)
+
+
 def _rms_inside_outside(frame, h0, x0, x1):
     fluid = frame.kind == Kind.FLUID
     x, z = frame.position[fluid, 0], frame.position[fluid, 1]
