@@ -70,6 +70,7 @@ from .kernels import SUPPORT
 from .pairs import gather
 from .runup import MIN_FLUID_NEIGHBOURS, RUNUP_BAND_DP, Beach
 from .scene import Scene, smoothing_length
+from .scene.build import Layout
 from .simulate import SimulationError, prepare
 from .state import Flag, Params, Particles, State, describe_flags
 from .step import StepConfig, make_step
@@ -128,11 +129,12 @@ class FixedRun:
     config: the step's static structure; n_steps, dt [s], chunk: the steps,
     their size and the steps per checkpointed chunk (``n_steps`` is a whole
     number of chunks); beach: where runup is measured (None: no runup);
-    temperature: of ``smooth_runup`` [m]; particles, params, state: as in
-    :class:`isph_jax.simulate.Simulation`.
+    temperature: of ``smooth_runup`` [m]; layout, particles, params, state:
+    as in :class:`isph_jax.simulate.Simulation`.
     """
 
     scene: Scene
+    layout: Layout
     config: StepConfig
     n_steps: int
     dt: float
@@ -212,6 +214,7 @@ def prepare_run(
     state = sim.state._replace(dt=jnp.asarray(t_end / n_steps, dtype))
     return FixedRun(
         scene=scene,
+        layout=sim.layout,
         config=config,
         n_steps=n_steps,
         dt=t_end / n_steps,

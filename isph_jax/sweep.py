@@ -113,13 +113,8 @@ COLUMNS = (
 MAX_SLUG = 120
 
 
-class SweepError(ValueError):
+class SweepError(SceneError):
     """An invalid sweep; ``str(error)`` has one line per problem, naming the field, the value and what is allowed."""
-
-    def __init__(self, problems: str | Iterable[str]) -> None:
-        lines = (problems,) if isinstance(problems, str) else tuple(problems)
-        super().__init__("\n".join(lines))
-        self.problems: tuple[str, ...] = lines
 
 
 @dataclass(frozen=True)
@@ -668,23 +663,19 @@ def run_batch(members: list[Point], points_dir: Path) -> list[dict[str, Any]]:
     import jax.numpy as jnp
 
     from . import differentiable
-    from .scene.build import build_layout
 
     scenes = [start_folder(p, points_dir / p.folder) for p in members]
     first = scenes[0]
     start = time.perf_counter()
     try:
         run = differentiable.prepare_run(first, t_end=first.run.t_end, dt=first.numerics.dt_max)
-        layout = build_layout(first)  # the members' common layout, for the counts and the wave and porous summaries
         each = [differentiable.controls_of(s) for s in scenes]
         controls = differentiable.Controls(
             *(None if values[0] is None else jnp.stack(values) for values in zip(*each, strict=True))
         )
-        program = jax.jit(lambda c: differentiable.simulate_batch(run, c)._replace(state=None))
         built = time.perf_counter()
-        compiled = program.lower(controls).compile()
-        compiled_at = time.perf_counter()
-        out = jax.device_get(compiled(controls))
+        # Compiled once per run structure (and reused by later batches of the same structure).
+        out = jax.device_get(differentiable.simulate_batch(run, controls)._replace(state=None))
     except Exception as err:
         wall = time.perf_counter() - start
         failed = {
@@ -696,13 +687,12 @@ def run_batch(members: list[Point], points_dir: Path) -> list[dict[str, Any]]:
         summaries = [dict(failed) for _ in members]
     else:
         wall = time.perf_counter() - start
-        summaries = [_batch_summary(s, layout, run, out, k) for k, s in enumerate(scenes)]
+        summaries = [_batch_summary(s, run.layout, run, out, k) for k, s in enumerate(scenes)]
         for k, summary in enumerate(summaries):
             summary |= {
                 "wall_time_s": wall / len(members),
                 "batch_wall_time_s": wall,
                 "batch_prepare_time_s": built - start,
-                "batch_compile_time_s": compiled_at - built,
                 "batch_size": len(members),
                 "batch_member": k,
                 "batch_folders": [p.folder for p in members],

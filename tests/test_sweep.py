@@ -450,10 +450,7 @@ def test_batch_member_failure_keeps_the_others(tmp_path, monkeypatch):
 
 @pytest.mark.filterwarnings("ignore:Data has no positive values")  # 0.02 s: the runup is still below h0
 def test_batch_backend_equals_separate_fixed_step_runs_and_resumes(tmp_path, monkeypatch):
-    import dataclasses
     import tomllib
-
-    import jax
 
     from isph_jax import differentiable as D
     from isph_jax.scene import load_scene
@@ -477,13 +474,8 @@ def test_batch_backend_equals_separate_fixed_step_runs_and_resumes(tmp_path, mon
     runs = [D.prepare_run(load_scene(tomllib.loads(p.scene_toml))) for p in sweep.points]
     first = runs[0]
     assert all((r.config, r.n_steps, r.dt, r.beach) == (first.config, 20, 1e-3, first.beach) for r in runs)
-    alone = jax.jit(
-        lambda particles, params, state, c: D.simulate(
-            dataclasses.replace(first, particles=particles, params=params, state=state), c
-        )
-    )
     for run, summary, row in zip(runs, summaries, result.rows, strict=True):
-        ref = D.check(run, alone(run.particles, run.params, run.state, D.controls_of(run.scene)))
+        ref = D.check(run, D.simulate(run, D.controls_of(run.scene)))
         h0 = run.scene.geometry.still_depth
         assert summary["status"] == row["status"] == "ok"
         assert summary["runup_m"] == pytest.approx(float(ref.runup), abs=1e-10) == row["runup_m"]
