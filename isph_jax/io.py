@@ -39,6 +39,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 FRAME_FIELDS = ("position", "velocity", "pressure", "kind", "free_surface")
 
 
@@ -50,6 +53,8 @@ def atomic_path(path: Path):
     os.close(fd)
     try:
         yield Path(tmp)
+        # mkstemp makes the file private (0600); give it the mode an open() would have.
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -83,6 +88,31 @@ class RunWriter:
         (self.directory / "frames").mkdir(parents=True, exist_ok=True)
         self.scene_toml = scene_toml
         self.frames: list[tuple[str, float, dict]] = []
+
+    @classmethod
+    def reopen(cls, directory: str | Path, scene_toml: str, last: int) -> RunWriter:
+        """The writer of an interrupted run in ``directory``, keeping frames ``0..last``.
+
+        Later frame files (written after the checkpoint the run resumes from)
+        and temporary files left by a killed write are removed; the index and
+        the XDMF are rewritten.
+        """
+        writer = cls(directory, scene_toml)
+        frames_dir = writer.directory / "frames"
+        for stale in list(frames_dir.glob(".*.tmp")) + list(writer.directory.glob(".*.tmp")):
+            stale.unlink()
+        for path in sorted(frames_dir.glob("*.h5")):
+            if not path.stem.isdigit() or int(path.stem) > last:
+                path.unlink()
+                continue
+            with h5py.File(path, "r") as f:
+                shapes = {key: (f[key].shape, f[key].dtype) for key in f}
+                writer.frames.append((path.stem, float(f.attrs["time"]), shapes))
+        if [name for name, _, _ in writer.frames] != [frame_name(i) for i in range(last + 1)]:
+            raise FileNotFoundError(f"{frames_dir}: frames 0..{last} of the checkpoint are not all there")
+        writer._write_index()
+        writer._write_xdmf()
+        return writer
 
     def write_frame(self, index: int, frame) -> None:
         """Write one frame (an object with ``time`` and the fields of :data:`FRAME_FIELDS`)."""

@@ -99,3 +99,14 @@ def test_interrupted_write_leaves_previous_file_intact(tmp_path):
             raise RuntimeError("interrupted")
     assert json.loads(target.read_text()) == {"status": "ok"}
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+def test_written_files_have_the_usual_mode(tmp_path):
+    """Atomic writes go through a private temporary file; the result must still get the umask's mode."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    with atomic_path(tmp_path / "a.txt") as tmp:
+        tmp.write_text("x")
+    plain = tmp_path / "b.txt"
+    plain.write_text("x")
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == plain.stat().st_mode & 0o777
