@@ -1,4 +1,4 @@
-"""Command line: ``isph-jax scenes | show | run | sweep``, a thin layer over the Python API."""
+"""Command line: ``isph-jax scenes | show | run | sweep | plot``, a thin layer over the Python API."""
 
 from __future__ import annotations
 
@@ -18,11 +18,54 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a field")
     run = sub.add_parser("run", help="run a scene")
     run.add_argument(
-        "scene", nargs="?", default=DEFAULT_SCENE, help=f"built-in name or TOML file (default {DEFAULT_SCENE})"
+        "scene",
+        nargs="?",
+        default=None,
+        help=f"built-in name or TOML file (default {DEFAULT_SCENE}; with --resume, the checkpoint's scene)",
     )
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a field")
     run.add_argument("--out", type=Path, default=None, help="output directory (default runs/<scene name>)")
+    run.add_argument(
+        "--resume",
+        type=Path,
+        metavar="DIR",
+        help="continue the run in DIR from its checkpoint (after Ctrl-C, a kill, or to extend a finished run "
+        "with --set run.t_end=...)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    plot = sub.add_parser(
+        "plot",
+        help="figures of a run or sweep directory: a frame, the runup or gauge series, a sweep, an animated GIF",
+    )
+    plot.add_argument("directory", type=Path, help="output directory of isph-jax run or isph-jax sweep")
+    plot.add_argument(
+        "--what",
+        choices=("frame", "runup", "gauges", "sweep", "animation"),
+        default=None,
+        help="what to draw (default: sweep for a sweep directory, else frame)",
+    )
+    plot.add_argument(
+        "--field", choices=("pressure", "speed", "porosity", "kind"), default="pressure", help="colour of particles"
+    )
+    when = plot.add_mutually_exclusive_group()
+    when.add_argument("--frame", type=int, default=None, help="frame index (negative from the end; default last)")
+    when.add_argument("--time", type=float, default=None, help="the frame nearest this time [s]")
+    plot.add_argument(
+        "--zoom",
+        choices=("auto", "beach", "water", "all"),
+        default="auto",
+        help="view of a frame (default auto: the beach of a flume, else the whole domain)",
+    )
+    plot.add_argument(
+        "--output",
+        "-o",
+        type=Path,
+        default=None,
+        help="file to write: .png, .pdf or .svg; .gif for an animation "
+        "(default DIR/plots/<what>.png, .gif for an animation)",
+    )
+    plot.add_argument("--dpi", type=int, default=150, help="resolution of raster output (default 150)")
+    plot.add_argument("--fps", type=int, default=10, help="frames per second of an animation (default 10)")
     sweep = sub.add_parser("sweep", help="run a sweep file: a grid of scene overrides, resumable, with a fitted law")
     sweep.add_argument("sweep", type=Path, help="sweep TOML file")
     sweep.add_argument("--out", type=Path, required=True, help="output directory (rerun into it to resume)")
@@ -69,7 +112,39 @@ def sweep_main(args: argparse.Namespace) -> int:
     return 1 if result.failed else 0
 
 
+def plot_main(args: argparse.Namespace) -> int:
+    """``isph-jax plot``: writes one figure and prints its path; 2 if it cannot be drawn from DIR."""
+    from . import plot
+
+    directory = args.directory
+    what = args.what or ("sweep" if (directory / "results.json").exists() else "frame")
+    try:
+        if what != "sweep" and not (directory / "particles.h5").exists():
+            raise plot.PlotError(f"{directory}: no particles.h5 (is it the output directory of isph-jax run?)")
+        if what == "animation":
+            path = args.output or directory / "plots" / f"animation-{args.field}.gif"
+            plot.animate(directory, path, field=args.field, zoom=args.zoom, fps=args.fps, dpi=min(args.dpi, 100))
+        else:
+            if what == "frame":
+                run = plot.read_run(directory)
+                i = plot.frame_index(run, args.frame, args.time)
+                fig = plot.frame_figure(run, i, field=args.field, zoom=args.zoom)
+                default = f"frame-{i:06d}-{args.field}.png"
+            else:
+                fig = {"runup": plot.runup_figure, "gauges": plot.gauges_figure, "sweep": plot.sweep_figure}[what](
+                    directory
+                )
+                default = f"{what}.png"
+            path = plot.save(fig, args.output or directory / "plots" / default, dpi=args.dpi)
+    except plot.PlotError as err:
+        print(f"isph-jax plot: {err}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    from .checkpoint import CheckpointError
     from .scene import SceneError, builtin_scenes, load_scene, parse_set_options, scene_to_toml
 
     args = _parser().parse_args(argv)
@@ -78,29 +153,44 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(["run", *(argv if argv is not None else sys.argv[1:])])
     if command == "sweep":
         return sweep_main(args)
+    if command == "plot":
+        return plot_main(args)
     try:
         if command == "scenes":
             for name, description in sorted(builtin_scenes().items()):
                 print(f"{name:24s} {description}")
             return 0
-        scene = load_scene(args.scene, parse_set_options(args.set))
+        if command == "run" and args.resume is not None:
+            scene = resumed_scene(args)
+        else:
+            scene = load_scene(args.scene or DEFAULT_SCENE, parse_set_options(args.set))
     except SceneError as err:
         print(f"isph-jax: invalid scene:\n{err}", file=sys.stderr)
+        return 2
+    except CheckpointError as err:
+        print(f"isph-jax: {err}", file=sys.stderr)
         return 2
     if command == "show":
         print(scene_to_toml(scene), end="")
         return 0
 
-    from .simulate import SimulationError, run
+    from .simulate import RunInterrupted, SimulationError, run
 
-    out = args.out or Path("runs") / scene.name
+    out = args.resume or args.out or Path("runs") / scene.name
     if not args.quiet:
-        print(f"running {scene.name} -> {out}", file=sys.stderr)
+        verb = "resuming" if args.resume else "running"
+        print(f"{verb} {scene.name} -> {out}", file=sys.stderr)
     try:
-        result = run(scene, out=out, progress=not args.quiet, keep_frames=False)
+        result = run(scene, out=out, progress=not args.quiet, keep_frames=False, resume=args.resume is not None)
     except SimulationError as err:
         print(f"isph-jax: {err}", file=sys.stderr)
         return 1
+    except CheckpointError as err:
+        print(f"isph-jax: {err}", file=sys.stderr)
+        return 2
+    except RunInterrupted as err:
+        print(f"isph-jax: interrupted by {err}", file=sys.stderr)
+        return 128 + err.signal
     s = result.summary
     print(
         f"{scene.name}: {s['n_fluid']} fluid + {s['n_boundary']} boundary particles, {s['steps']} steps to "
@@ -111,6 +201,19 @@ def main(argv: list[str] | None = None) -> int:
     if report:
         print(report)
     return 0
+
+
+def resumed_scene(args: argparse.Namespace):
+    """The scene of ``run --resume DIR``: the checkpoint's, with ``--set`` applied (or SCENE, if given)."""
+    import tomllib
+
+    from .checkpoint import CheckpointError, load
+    from .scene import load_scene, parse_set_options
+
+    if args.out is not None and args.out.resolve() != args.resume.resolve():
+        raise CheckpointError(f"--out {args.out} and --resume {args.resume} differ: a run resumes in its own directory")
+    source = args.scene if args.scene is not None else tomllib.loads(load(args.resume).scene_toml)
+    return load_scene(source, parse_set_options(args.set))
 
 
 LAW_NAMES = {

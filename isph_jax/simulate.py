@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import signal
 import sys
+import threading
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
@@ -306,8 +308,10 @@ def frame_of(state: State, particles: Particles, medium: porosity.HostMedium | N
 class Progress:
     """One status line on stderr: simulated time, steps/s and ETA."""
 
-    def __init__(self, t_end: float, enabled: bool, stream=None):
+    def __init__(self, t_end: float, enabled: bool, stream=None, start_time: float = 0.0, start_steps: int = 0):
         self.t_end, self.enabled = t_end, enabled
+        # A resumed run: rates count from where this session started.
+        self.t0, self.steps0 = start_time, start_steps
         self.stream = stream or sys.stderr
         self.start = _time.perf_counter()
         # On a terminal the line is redrawn; in a log file a line is written per tenth of the run.
@@ -318,13 +322,13 @@ class Progress:
         if not self.enabled:
             return
         elapsed = max(_time.perf_counter() - self.start, 1e-9)
-        rate = t / elapsed
+        rate = (t - self.t0) / elapsed
         eta = (self.t_end - t) / rate if rate > 0 else float("inf")
         eta_s = f"{int(eta) // 60:d}:{int(eta) % 60:02d}" if math.isfinite(eta) else "?"
         width = 24
         done = int(width * min(t / self.t_end, 1.0))
         bar = "#" * done + "-" * (width - done)
-        line = f"[{bar}] t = {t:.4f}/{self.t_end:.4f} s  {steps} steps  {steps / elapsed:.1f} steps/s  ETA {eta_s}"
+        line = f"[{bar}] t = {t:.4f}/{self.t_end:.4f} s  {steps} steps  {(steps - self.steps0) / elapsed:.1f} steps/s  ETA {eta_s}"
         if self.redraw:
             self.stream.write("\r" + line + " ")
         elif t >= self.next_tenth * self.t_end / 10 - 1e-12:
@@ -338,44 +342,125 @@ class Progress:
             self.stream.flush()
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by SIGINT or SIGTERM after writing a checkpoint; ``summary`` holds what was written.
+
+    A ``KeyboardInterrupt``, so code that does not know it treats it as Ctrl-C.
+    ``signal`` is the signal number; ``directory`` the run's output directory,
+    which :func:`resume` continues.
+    """
+
+    def __init__(self, message: str, summary: dict, signum: int, directory: Path):
+        super().__init__(message)
+        self.summary, self.signal, self.directory = summary, signum, directory
+
+
+class _Signals:
+    """SIGINT/SIGTERM handlers for the duration of a run that can checkpoint.
+
+    The first signal is remembered and the run stops at the end of the current
+    device call, after writing a checkpoint; a second SIGINT stops at once
+    (``KeyboardInterrupt``). Outside the main thread (a sweep on a dask worker)
+    no handler is installed.
+    """
+
+    def __init__(self, enabled: bool):
+        self.received: int | None = None
+        self.previous: dict = {}
+        self.enabled = enabled and threading.current_thread() is threading.main_thread()
+
+    def _handle(self, signum, frame) -> None:
+        if self.received is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.received = signum
+
+    def __enter__(self) -> _Signals:
+        if self.enabled:
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self.previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for signum, handler in self.previous.items():
+            signal.signal(signum, handler)
+
+
+RESUMABLE_FIELDS = ("run.t_end", "run.checkpoint_interval")
+"""Scene fields a resumed run may change (extend a finished run, checkpoint more often)."""
+
+
 def run(
     scene: Scene,
     out: str | Path | None = None,
     t_end: float | None = None,
     progress: bool = False,
     keep_frames: bool = True,
+    resume: bool = False,
 ) -> RunResult:
     """Run ``scene`` to ``t_end`` (default ``scene.run.t_end``).
 
-    Writes ``out/particles.h5`` (a frame every ``run.output_interval``) and
-    ``out/summary.json`` when ``out`` is given; keeps the frames in memory when
-    ``keep_frames``. Raises :class:`SimulationError` (after writing the last
-    good frame and a summary with the failure) if a step fails.
+    Writes ``out/particles.h5`` (a frame every ``run.output_interval``),
+    ``out/summary.json`` and ``out/checkpoint.h5`` (every
+    ``run.checkpoint_interval`` wall seconds, and at the end) when ``out`` is
+    given; keeps the frames in memory when ``keep_frames``. Raises
+    :class:`SimulationError` (after writing the last good frame and a summary
+    with the failure) if a step fails.
+
+    With ``out``, SIGINT and SIGTERM stop the run at the end of the current
+    device call with a checkpoint written, raising :class:`RunInterrupted`.
+    ``resume=True`` continues the run in ``out`` from its checkpoint
+    (``scene`` may differ from the stored one only in
+    :data:`RESUMABLE_FIELDS`); see also :func:`resume`.
     """
+    from . import checkpoint as ckpt
     from . import io
 
+    if resume and out is None:
+        raise ValueError("resume=True needs the run's output directory as out")
     sim = prepare(scene)
     t_end = float(scene.run.t_end if t_end is None else t_end)
     interval = float(scene.run.output_interval)
-    writer = io.RunWriter(out, scene_to_toml(scene)) if out is not None else None
-    frames: list[Frame] = []
+    toml = scene_to_toml(scene)
     state, particles, params, config = sim.state, sim.particles, sim.params, sim.config
+    digest = ckpt.particles_digest(particles)
+    tally = ckpt.Tally()
+    n_frames, next_out = 0, interval
+    if resume:
+        stored = ckpt.load(out)
+        _check_resumable(scene, stored, digest, t_end, out)
+        state, tally, n_frames, next_out = stored.state, stored.tally, stored.frames, stored.next_output
+        tally.resumes += 1
+        config = dataclasses.replace(
+            config,
+            neighbours=config.neighbours._replace(row_capacity=stored.row_capacity, capacity=stored.capacity),
+        )
+        writer = io.RunWriter.reopen(out, toml, n_frames)
+    else:
+        writer = io.RunWriter(out, toml) if out is not None else None
+    frames: list[Frame] = []
     probes = wave_probes(scene, sim.layout, sim.particles.medium)
     medium = host_medium(scene, sim.particles.medium)
 
     def emit(st, index):
         fr = frame_of(st, particles, medium)
-        if keep_frames:
-            frames.append(fr)
-        if probes is not None:
-            probes.record(fr.time, fr.position, fr.kind)
+        keep(fr)
         if writer is not None:
             writer.write_frame(index, fr)
             if probes is not None:
                 write_probe_tables(writer.directory, probes)
 
-    n_frames = 0
-    emit(state, n_frames)
+    def keep(fr):
+        if keep_frames:
+            frames.append(fr)
+        if probes is not None:
+            probes.record(fr.time, fr.position, fr.kind)
+
+    if resume:
+        stored_run = io.read_run(out)
+        for i in range(n_frames + 1):
+            keep(Frame(**{k: v for k, v in stored_run.frame(i).items() if k in Frame._fields}))
+    else:
+        emit(state, n_frames)
     summary: dict[str, Any] = {
         "scene": scene.name,
         "family": scene.family,
@@ -391,68 +476,94 @@ def run(
     }
     summary |= wave_summary(scene, sim.layout)
     summary |= porous_summary(scene, sim.layout)
-    bar = Progress(t_end, progress)
-    compile_time = 0.0
-    steps = 0
-    max_res, sum_res = 0.0, 0.0
-    min_dt, max_dt = math.inf, 0.0
-    reallocations = 0
+    bar = Progress(t_end, progress, start_time=float(state.time), start_steps=tally.steps)
     start = _time.perf_counter()
-    next_out = interval
-    try:
-        while t_end - float(state.time) > 1e-12:
-            t_stop = min(next_out, t_end)
-            advance, seconds = compiled_advance(config, state, particles, params, t_stop, scene.numerics.chunk_steps)
-            compile_time += seconds
-            new_state, stats = advance(state, particles, params, t_stop, scene.numerics.chunk_steps)
-            flags = int(stats.flags)
-            n = int(stats.steps)
-            steps += n
-            if n:
-                max_res = max(max_res, float(stats.max_residual))
-                sum_res += float(stats.sum_residual)
-                min_dt = min(min_dt, float(stats.min_dt))
-                max_dt = max(max_dt, float(stats.max_dt))
-            state = new_state
-            # Other flags raised by an overflowing step may be its consequence
-            # (a truncated list): the step was not committed and is redone.
-            if flags & int(Flag.NEIGHBOUR_OVERFLOW):
-                config = dataclasses.replace(config, neighbours=neighbours.grow(config.neighbours))
-                reallocations += 1
-                continue
-            if flags:
-                bar.close()
-                n_frames += 1
-                emit(state, n_frames)
-                cause = describe_flags(flags)
-                if flags & int(Flag.LEFT_DOMAIN):
-                    where = escaped_particles(state, config, scene)
-                    cause += f" ({where})" if where else ""
-                summary.update(
-                    _totals(steps, start, compile_time, max_res, sum_res, min_dt, max_dt, config, reallocations)
+    last_checkpoint = start
+
+    def totals() -> dict:
+        return _totals(tally, _time.perf_counter() - start, config)
+
+    def save_checkpoint() -> None:
+        nonlocal last_checkpoint
+        snapshot = dataclasses.replace(tally, wall_before=tally.wall_before + _time.perf_counter() - start)
+        spec = config.neighbours
+        ckpt.save(
+            out,
+            ckpt.Checkpoint(toml, state, snapshot, n_frames, next_out, spec.row_capacity, spec.capacity, digest),
+        )
+        last_checkpoint = _time.perf_counter()
+
+    with _Signals(enabled=writer is not None) as signals:
+        try:
+            while t_end - float(state.time) > 1e-12:
+                t_stop = min(next_out, t_end)
+                advance, seconds = compiled_advance(
+                    config, state, particles, params, t_stop, scene.numerics.chunk_steps
                 )
-                summary["status"] = f"failed: {cause}"
-                if probes is not None:
-                    summary.update(probes.summary())
-                summary["failed_step"] = int(state.step) + 1
-                summary["failed_time_s"] = float(state.time)
-                if writer is not None:
+                tally.compile_time += seconds
+                new_state, stats = advance(state, particles, params, t_stop, scene.numerics.chunk_steps)
+                flags = int(stats.flags)
+                tally.add(stats)
+                state = new_state
+                # Other flags raised by an overflowing step may be its consequence
+                # (a truncated list): the step was not committed and is redone.
+                if flags & int(Flag.NEIGHBOUR_OVERFLOW):
+                    config = dataclasses.replace(config, neighbours=neighbours.grow(config.neighbours))
+                    tally.reallocations += 1
+                    continue
+                if flags:
+                    bar.close()
+                    n_frames += 1
+                    emit(state, n_frames)
+                    cause = describe_flags(flags)
+                    if flags & int(Flag.LEFT_DOMAIN):
+                        where = escaped_particles(state, config, scene)
+                        cause += f" ({where})" if where else ""
+                    summary.update(totals())
+                    summary["status"] = f"failed: {cause}"
+                    if probes is not None:
+                        summary.update(probes.summary())
+                    summary["failed_step"] = int(state.step) + 1
+                    summary["failed_time_s"] = float(state.time)
+                    if writer is not None:
+                        writer.write_summary(summary)
+                    raise SimulationError(
+                        f"step {int(state.step) + 1} at t = {float(state.time):.6g} s failed: {cause}. "
+                        f"The last good frame (t = {float(state.time):.6g} s) was written"
+                        + (f" to {writer.directory}" if writer is not None else "")
+                        + ".",
+                        summary,
+                    )
+                if float(state.time) >= next_out - 1e-12:
+                    n_frames += 1
+                    emit(state, n_frames)
+                    next_out = interval * (n_frames + 1)
+                bar.update(float(state.time), tally.steps)
+                due = _time.perf_counter() - last_checkpoint >= scene.run.checkpoint_interval
+                if writer is not None and (due or signals.received is not None):
+                    save_checkpoint()
+                if signals.received is not None:
+                    bar.close()
+                    name = signal.Signals(signals.received).name
+                    summary.update(totals())
+                    summary["status"] = "interrupted"
+                    summary["interrupted_by"] = name
+                    summary["interrupted_time_s"] = float(state.time)
+                    summary["frames"] = n_frames + 1
+                    if probes is not None:
+                        summary.update(probes.summary())
                     writer.write_summary(summary)
-                raise SimulationError(
-                    f"step {int(state.step) + 1} at t = {float(state.time):.6g} s failed: {cause}. "
-                    f"The last good frame (t = {float(state.time):.6g} s) was written"
-                    + (f" to {writer.directory}" if writer is not None else "")
-                    + ".",
-                    summary,
-                )
-            if float(state.time) >= next_out - 1e-12:
-                n_frames += 1
-                emit(state, n_frames)
-                next_out = interval * (n_frames + 1)
-            bar.update(float(state.time), steps)
-    finally:
-        bar.close()
-    summary.update(_totals(steps, start, compile_time, max_res, sum_res, min_dt, max_dt, config, reallocations))
+                    raise RunInterrupted(
+                        f"{name} at t = {float(state.time):.6g} s (step {int(state.step)}): checkpoint and "
+                        f"{n_frames + 1} frames written to {writer.directory}; continue with "
+                        f"isph-jax run --resume {writer.directory}",
+                        summary,
+                        int(signals.received),
+                        writer.directory,
+                    )
+        finally:
+            bar.close()
+    summary.update(totals())
     summary["status"] = "ok"
     summary["frames"] = n_frames + 1
     if probes is not None:
@@ -462,8 +573,59 @@ def run(
             summary["solid_runup_over_h0"], summary["runup_ratio_reference"] = reference
             summary["runup_ratio"] = summary["runup_over_h0"] / reference[0]
     if writer is not None:
+        save_checkpoint()
         writer.write_summary(summary)
     return RunResult(scene, state, frames, summary, None if writer is None else writer.directory)
+
+
+def resume(
+    directory: str | Path, overrides: dict | None = None, progress: bool = False, keep_frames: bool = True
+) -> RunResult:
+    """Continue the run in ``directory`` from its checkpoint (an interrupted run, or a finished one to extend).
+
+    ``overrides`` may change only :data:`RESUMABLE_FIELDS`, e.g.
+    ``{"run.t_end": 3.0}`` to run a finished run further.
+    """
+    import tomllib
+
+    from . import checkpoint as ckpt
+    from .scene import load_scene
+
+    stored = ckpt.load(directory)
+    scene = load_scene(tomllib.loads(stored.scene_toml), overrides or {})
+    return run(scene, out=directory, progress=progress, keep_frames=keep_frames, resume=True)
+
+
+def _check_resumable(scene: Scene, stored, digest: str, t_end: float, out) -> None:
+    """Raise :class:`~isph_jax.checkpoint.CheckpointError` unless ``scene`` can continue ``stored``."""
+    import tomllib
+
+    from .checkpoint import CheckpointError
+
+    def flat(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from flat(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}", v
+
+    old = dict(flat(tomllib.loads(stored.scene_toml)))
+    new = dict(flat(scene.to_dict()))
+    changed = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k) and k not in RESUMABLE_FIELDS)
+    if changed:
+        lines = [f"  {k} = {new.get(k)!r} (checkpoint: {old.get(k)!r})" for k in changed]
+        raise CheckpointError(
+            f"cannot resume {out}: the scene differs from the checkpoint's in fields a resumed run must keep "
+            f"(only {', '.join(RESUMABLE_FIELDS)} may change):\n" + "\n".join(lines)
+        )
+    if digest != stored.particles_digest:
+        raise CheckpointError(
+            f"cannot resume {out}: the scene builds other particles than the checkpoint's "
+            "(written by another version of isph-jax?); start the run again"
+        )
+    now = float(stored.state.time)
+    if t_end < now - 1e-12:
+        raise CheckpointError(f"cannot resume {out}: run.t_end = {t_end:g} s is before the checkpoint's t = {now:g} s")
 
 
 def escaped_particles(state: State, config: StepConfig, scene: Scene, show: int = 3) -> str:
@@ -590,16 +752,20 @@ def write_probe_tables(directory: Path, probes) -> None:
         io.write_csv(directory / "gauges.csv", probes.gauge_header(), probes.gauge_rows())
 
 
-def _totals(steps, start, compile_time, max_res, sum_res, min_dt, max_dt, config, reallocations) -> dict:
-    wall = _time.perf_counter() - start
-    return {
+def _totals(tally, wall: float, config: StepConfig) -> dict:
+    """The step statistics of ``summary.json``; ``wall``: seconds of this session."""
+    steps = tally.steps
+    out = {
         "steps": steps,
-        "wall_time_s": wall,
-        "compile_time_s": compile_time,
-        "max_ppe_residual": max_res,
-        "mean_ppe_residual": sum_res / steps if steps else 0.0,
-        "min_dt": min_dt if steps else None,
-        "max_dt": max_dt if steps else None,
+        "wall_time_s": tally.wall_before + wall,
+        "compile_time_s": tally.compile_time,
+        "max_ppe_residual": tally.max_residual,
+        "mean_ppe_residual": tally.sum_residual / steps if steps else 0.0,
+        "min_dt": tally.min_dt if steps else None,
+        "max_dt": tally.max_dt if steps else None,
         "neighbour_capacity": config.neighbours.capacity,
-        "neighbour_reallocations": reallocations,
+        "neighbour_reallocations": tally.reallocations,
     }
+    if tally.resumes:
+        out["resumes"] = tally.resumes
+    return out

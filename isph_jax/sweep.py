@@ -26,8 +26,9 @@ Output directory ``DIR``:
   :func:`isph_jax.calibrate.fit_permeable_law`, when rows have a permeability and a runup ratio.
 
 A rerun into the same ``DIR`` reuses every point whose ``summary.json`` says ``ok`` and whose
-``scene.toml`` is the point's resolved scene; failed points are kept (rerun with ``retry_failed``); points
-without a summary (interrupted) are run again from an empty folder. A folder whose slug matches a point at
+``scene.toml`` is the point's resolved scene; failed points are kept (rerun with ``retry_failed``); an
+interrupted point (Ctrl-C, SIGTERM, a kill) continues from its checkpoint (``checkpoint.h5``) where it has
+one, and is run again from an empty folder otherwise. A folder whose slug matches a point at
 a new index (a grid extended with more values) is renamed to the new index and reused.
 
 Backends
@@ -78,7 +79,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from . import io, simulate
+from . import checkpoint, io, simulate
 from .scene import SceneError, load_scene, scene_to_toml
 
 SWEEP_KEYS = ("fit", "grid", "scene", "set")
@@ -309,12 +310,14 @@ def run_point(point: Point, folder: str | Path) -> dict[str, Any]:
     """Run ``point`` into an emptied ``folder`` and return its summary (also in ``folder/summary.json``).
 
     A failure of the run (a :class:`~isph_jax.simulate.SimulationError` or any other exception) gives a
-    summary whose status starts ``failed:``; an interrupt propagates and leaves no summary.
+    summary whose status starts ``failed:``; an interrupt propagates (with a checkpoint written by a SIGINT or
+    SIGTERM). A folder holding an interrupted run of the same scene with a checkpoint is continued, not emptied.
     """
     folder = Path(folder)
-    scene = start_folder(point, folder)
+    resume = resumable(point, folder)
+    scene = load_scene(tomllib.loads(point.scene_toml)) if resume else start_folder(point, folder)
     try:
-        summary = simulate.run(scene, out=folder, progress=False, keep_frames=False).summary
+        summary = simulate.run(scene, out=folder, progress=False, keep_frames=False, resume=resume).summary
     except simulate.SimulationError as err:
         summary = err.summary
     except Exception as err:
@@ -332,6 +335,24 @@ def start_folder(point: Point, folder: Path):
     with io.atomic_path(folder / "scene.toml") as tmp:
         tmp.write_text(point.scene_toml)
     return load_scene(tomllib.loads(point.scene_toml))
+
+
+def resumable(point: Point, folder: Path) -> bool:
+    """Whether ``folder`` holds an unfinished run of ``point``'s scene with a checkpoint to continue."""
+    try:
+        stored = tomllib.loads((folder / "scene.toml").read_text())
+        status = (
+            json.loads((folder / "summary.json").read_text()).get("status")
+            if (folder / "summary.json").exists()
+            else None
+        )
+    except (OSError, ValueError):
+        return False
+    return (
+        status in (None, "running", "interrupted")
+        and stored == tomllib.loads(point.scene_toml)
+        and checkpoint.exists(folder)
+    )
 
 
 def stored_summary(point: Point, folder: Path) -> dict[str, Any] | None:
@@ -498,33 +519,10 @@ def format_fits(fits: Iterable[Mapping[str, Any]]) -> str:
 
 
 def plot_fits(path: Path, fitted: list[tuple[dict, list, Any]]) -> None:
-    """Log-log R/Rs against Kp/h0^2 per group (:func:`fit_groups`): points and fitted line, as a PNG (Agg)."""
-    import numpy as np
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import FormatStrFormatter
+    """Log-log R/Rs against Kp/h0^2 per group (:func:`fit_groups`): points and fitted line, as a PNG."""
+    from . import plot
 
-    fig = Figure(figsize=(7, 4.5))
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    for k, (values, members, law) in enumerate(fitted):
-        kp, _, rs, h0 = (np.asarray(a, float) for a in _fit_inputs(members))
-        x = kp / h0**2
-        ax.loglog(x, [m["runup_ratio"] for m in members], "o", color=f"C{k}", label=_group_label(values))
-        if not isinstance(law, str):
-            line = np.geomspace(x.min(), x.max(), 100)
-            h, s = np.full_like(line, h0.mean()), np.full_like(line, rs.mean())
-            label = f"R/Rs = {law.k1:.3g} (Kp/h0^2)^{law.k2:.3g}"
-            ax.loglog(line, np.asarray(law.predict(line * h**2, s, h)) / s, "-", color=f"C{k}", label=label)
-    ax.set_xlabel("Kp / h0$^2$")
-    ax.set_ylabel("R / Rs")
-    ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
-    ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
-    ax.set_title("Permeable runup: sweep points and fitted law")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    with io.atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
+    plot.save(plot.fits_figure(fitted, _fit_inputs, _group_label), path, dpi=120)
 
 
 # --------------------------------------------------------------------------
@@ -767,7 +765,8 @@ def run_sweep(
     for p in sweep.points:
         _adopt(points_dir, p)
         stored = stored_summary(p, points_dir / p.folder)
-        if stored is None or (retry_failed and stored.get("status") != "ok"):
+        unfinished = stored is not None and stored.get("status") in ("running", "interrupted")
+        if stored is None or unfinished or (retry_failed and stored.get("status") != "ok"):
             todo.append(p)
             continue
         rows[p.index] = row_of(p, stored)

@@ -211,6 +211,15 @@ COMMON_FIELDS: Mapping[str, tuple[Field, ...]] = MappingProxyType(
         "run": (
             Field("t_end", "float", 1.0, "simulated end time", unit="s", bounds=POSITIVE),
             Field("output_interval", "float", 0.05, "time between outputs", unit="s", bounds=POSITIVE),
+            Field(
+                "checkpoint_interval",
+                "float",
+                300.0,
+                "wall-clock time between checkpoints of a run with an output directory (0: after every "
+                "device call); a checkpoint is also written at the end and on SIGINT/SIGTERM",
+                unit="s",
+                bounds=NON_NEGATIVE,
+            ),
         ),
     }
 )
