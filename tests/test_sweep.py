@@ -516,3 +516,45 @@ def test_cli_sweep_offers_the_batch_backend():
     assert args.backend == "batch"
     help_text = _parser()._subparsers._group_actions[0].choices["sweep"].format_help()
     assert "fixed-step" in help_text and "GPU" in help_text
+
+
+def test_a_point_stopped_by_a_signal_continues_from_its_checkpoint(tmp_path):
+    """Ctrl-C in a point checkpoints it; the rerun continues that run and ends with the uninterrupted frames."""
+    import os
+    import signal
+    import threading
+    import time
+    import tomllib
+
+    from isph_jax.io import read_run
+    from isph_jax.scene import load_scene
+
+    text = TINY.replace('"run.t_end" = 0.002', '"run.t_end" = 0.06').replace(
+        '"run.output_interval" = 0.001',
+        '"run.output_interval" = 0.005\n"run.checkpoint_interval" = 0.0\n"numerics.chunk_steps" = 5',
+    )
+    sweep = load_sweep(write(tmp_path, text.format(viscosities=[1e-6])))
+    out = tmp_path / "out"
+    folder = out / "points" / sweep.points[0].folder
+
+    def interrupt():
+        deadline = time.monotonic() + 120
+        while not (folder / "frames" / "000003.h5").exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    watcher = threading.Thread(target=interrupt)
+    watcher.start()
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sweep, out, progress=False)
+    watcher.join()
+    assert json.loads((folder / "summary.json").read_text())["status"] == "interrupted"
+    result = run_sweep(sweep, out, progress=False)
+    assert result.rows[0]["status"] == "ok"
+    assert json.loads((folder / "summary.json").read_text())["resumes"] == 1
+    whole = tmp_path / "whole"
+    simulate.run(load_scene(tomllib.loads(sweep.points[0].scene_toml)), out=whole, keep_frames=False)
+    a, b = read_run(folder), read_run(whole)
+    assert len(a) == len(b) == 13
+    for i in range(len(a)):
+        np.testing.assert_array_equal(a.frame(i)["position"], b.frame(i)["position"])
