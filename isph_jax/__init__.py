@@ -10,6 +10,7 @@ Quick use::
     scene = isph.load_scene("dam-break", dp=0.01, t_end=0.3)
     result = isph.run(scene, out="runs/dam-break")
     run = isph.read_run("runs/dam-break")
+    isph.resume("runs/dam-break", {"run.t_end": 0.5})  # continue from its checkpoint
 """
 
 import jax
@@ -18,13 +19,16 @@ jax.config.update("jax_enable_x64", True)
 
 from .io import RunOutput, read_run  # noqa: E402
 from .scene import Scene, SceneError, builtin_scenes, load_scene, scene_to_toml  # noqa: E402
-from .simulate import Frame, RunResult, SimulationError, prepare, run  # noqa: E402
+from .checkpoint import CheckpointError  # noqa: E402
+from .simulate import Frame, RunInterrupted, RunResult, SimulationError, prepare, resume, run  # noqa: E402
 from .state import Kind  # noqa: E402
 
 __all__ = [
+    "CheckpointError",
     "Frame",
     "Kind",
     "RunOutput",
+    "RunInterrupted",
     "RunResult",
     "Scene",
     "SceneError",
@@ -33,6 +37,7 @@ __all__ = [
     "load_scene",
     "prepare",
     "read_run",
+    "resume",
     "run",
     "scene_to_toml",
 ]
