@@ -78,6 +78,41 @@ def test_xdmf_describes_every_frame_over_the_hdf5_datasets(tmp_path):
             np.testing.assert_array_equal(data, np.asarray(getattr(frame, key)).astype(data.dtype))
 
 
+def test_xdmf_opens_in_vtk_as_a_time_series(tmp_path):
+    """VTK's XDMF reader (ParaView's "Xdmf Reader") reads every frame with its fields.
+
+    Needs the ``vtk`` wheel (the ``dev`` extra), which is too large for the test extra.
+    """
+    pytest.importorskip("vtkmodules.vtkIOXdmf2")
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as Pipeline
+    from vtkmodules.vtkIOXdmf2 import vtkXdmfReader
+
+    w = RunWriter(tmp_path, 'scene = "still-water"\n')
+    frames = [_frame(0.0)._replace(porosity=np.linspace(0.5, 1.0, 5)), _frame(0.1), _frame(0.25)]
+    frames[1] = frames[1]._replace(porosity=np.full(5, 0.7))
+    frames[2] = frames[2]._replace(porosity=np.full(5, 0.9))
+    for i, fr in enumerate(frames):
+        w.write_frame(i, fr)
+    reader = vtkXdmfReader()
+    reader.SetFileName(str(tmp_path / "particles.xdmf"))
+    reader.UpdateInformation()
+    times = reader.GetOutputInformation(0).Get(Pipeline.TIME_STEPS())
+    np.testing.assert_allclose(times, [f.time for f in frames])
+    for fr in frames:
+        reader.UpdateTimeStep(fr.time)
+        grid = reader.GetOutputDataObject(0)
+        assert grid.GetNumberOfPoints() == grid.GetNumberOfCells() == 5  # one vertex cell per particle
+        points = vtk_to_numpy(grid.GetPoints().GetData())
+        np.testing.assert_array_equal(points[:, :2], fr.position)
+        data = grid.GetPointData()
+        np.testing.assert_array_equal(vtk_to_numpy(data.GetArray("pressure")), fr.pressure)
+        np.testing.assert_array_equal(vtk_to_numpy(data.GetArray("velocity"))[:, :2], fr.velocity)
+        np.testing.assert_array_equal(vtk_to_numpy(data.GetArray("kind")), fr.kind)
+        np.testing.assert_array_equal(vtk_to_numpy(data.GetArray("free_surface")), fr.free_surface)
+        np.testing.assert_array_equal(vtk_to_numpy(data.GetArray("porosity")), fr.porosity)
+
+
 def test_porosity_field_round_trips_and_enters_the_xdmf(tmp_path):
     import xml.etree.ElementTree as ET
 
