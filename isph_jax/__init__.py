@@ -17,9 +17,9 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from .checkpoint import CheckpointError  # noqa: E402
 from .io import RunOutput, read_run  # noqa: E402
 from .scene import Scene, SceneError, builtin_scenes, load_scene, scene_to_toml  # noqa: E402
-from .checkpoint import CheckpointError  # noqa: E402
 from .simulate import Frame, RunInterrupted, RunResult, SimulationError, prepare, resume, run  # noqa: E402
 from .state import Kind  # noqa: E402
 
@@ -27,8 +27,8 @@ __all__ = [
     "CheckpointError",
     "Frame",
     "Kind",
-    "RunOutput",
     "RunInterrupted",
+    "RunOutput",
     "RunResult",
     "Scene",
     "SceneError",

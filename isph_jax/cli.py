@@ -216,17 +216,10 @@ def resumed_scene(args: argparse.Namespace):
     return load_scene(source, parse_set_options(args.set))
 
 
-LAW_NAMES = {
-    "synolakis_nonbreaking": "Synolakis (1987), non-breaking",
-    "li_raichlen": "Li & Raichlen (2001)",
-    "hughes_nonbreaking": "Hughes (2004), non-breaking",
-    "hughes_breaking": "Hughes (2004), breaking",
-    "synolakis_breaking": "Synolakis (1987), breaking 1:20",
-}
-
-
 def wave_report(s: dict) -> str:
     """The runup next to the laws and the gauge maxima, from a run summary (empty without a wave)."""
+    from .runup import LAW_NAMES
+
     if "H" not in s:
         return ""
     lines = []

@@ -27,6 +27,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .io import RunOutput, atomic_path, read_run
+from .runup import LAW_NAMES
 from .state import Kind
 
 FIELDS = {
@@ -106,7 +107,10 @@ def _limits(zoom: str, frame: dict, layout, h: float):
     if zoom == "auto":
         zoom = "beach" if layout.beach is not None else "all"
     if zoom == "all":
-        return (bx0, bx1), (bz0, bz1)
+        # Every particle (the container and the water), not the search grid's headroom above it.
+        (x0, z0), (x1, z1) = pos.min(axis=0), pos.max(axis=0)
+        pad = 2.0 * h
+        return (float(x0) - pad, float(x1) + pad), (float(z0) - pad, float(z1) + pad)
     water = pos[fluid]
     if zoom == "beach":
         beach = layout.beach
@@ -141,8 +145,8 @@ def frame_figure(
 ) -> Figure:
     """One frame's particles coloured by ``field`` (see :data:`FIELDS`).
 
-    ``zoom``: ``auto`` (the beach for flumes, else the whole domain),
-    ``beach``, ``water`` (the fluid's bounding box) or ``all``. ``vmax``
+    ``zoom``: ``auto`` (the beach for flumes, else every particle),
+    ``beach``, ``water`` (the fluid's bounding box) or ``all`` (every particle). ``vmax``
     fixes the colour scale's top and ``limits`` ``((x0, x1), (z0, z1))`` the
     view (an animation keeps both over its frames).
     """
@@ -216,22 +220,23 @@ def vertical_exaggeration(xlim, zlim, widest: float = 6.0) -> float:
     return 1.0 if ratio <= widest else float(max(2, round(ratio / 3.0)))
 
 
-def _table(path: Path) -> tuple[list[str], np.ndarray]:
+def _series_figure(run, name: str, why: str):
+    """``(run, header, table, fig, ax)`` for a figure of ``DIR/<name>.csv``; ``why``: why a run may lack it."""
+    run = _run(run)
+    path = run.directory / f"{name}.csv"
+    if not path.exists():
+        raise PlotError(f"what = {name!r}: {run.directory} has no {name}.csv ({why})")
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
-    return rows[0], np.array([[float(v) for v in r] for r in rows[1:]], float).reshape(-1, len(rows[0]))
+    table = np.array([[float(v) for v in r] for r in rows[1:]], float).reshape(-1, len(rows[0]))
+    fig = _figure((8.0, 4.0))
+    return run, rows[0], table, fig, fig.add_subplot()
 
 
 def runup_figure(run: RunOutput | str | Path) -> Figure:
     """Runup elevation against time, its maximum, and the solid-slope laws for the run's wave and slope."""
-    run = _run(run)
-    path = run.directory / "runup.csv"
-    if not path.exists():
-        raise PlotError(f"what = 'runup': {run.directory} has no runup.csv (only flume scenes with a beach have one)")
-    _, table = _table(path)
+    run, _, table, fig, ax = _series_figure(run, "runup", "only flume scenes with a beach have one")
     s = run.summary
-    fig = _figure((8.0, 4.0))
-    ax = fig.add_subplot()
     ax.plot(table[:, 0], table[:, 1], "-", color="k", lw=1.2, label="simulated runup")
     h0 = s.get("h0")
     if s.get("runup_m") is not None:
@@ -244,8 +249,6 @@ def runup_figure(run: RunOutput | str | Path) -> Figure:
             ha="right",
             fontsize=8,
         )
-    from .cli import LAW_NAMES
-
     for k, (key, value) in enumerate((s.get("laws_runup_over_h0") or {}).items()):
         ax.axhline(value * h0, ls="--", lw=0.9, color=f"C{k}", label=f"{LAW_NAMES.get(key, key)}: {value:.3f} h0")
     ax.set_xlabel("t [s]")
@@ -263,13 +266,7 @@ def runup_figure(run: RunOutput | str | Path) -> Figure:
 
 def gauges_figure(run: RunOutput | str | Path) -> Figure:
     """Surface elevation against time at each wave gauge, with the target wave height."""
-    run = _run(run)
-    path = run.directory / "gauges.csv"
-    if not path.exists():
-        raise PlotError(f"what = 'gauges': {run.directory} has no gauges.csv (the scene has no wave.gauges)")
-    header, table = _table(path)
-    fig = _figure((8.0, 4.0))
-    ax = fig.add_subplot()
+    run, header, table, fig, ax = _series_figure(run, "gauges", "the scene has no wave.gauges")
     for k, name in enumerate(header[1:]):
         ax.plot(table[:, 0], table[:, k + 1], "-", lw=1.0, label=name.replace("eta_m_at_", "gauge ") + " m")
     if "H" in run.summary:

@@ -108,6 +108,16 @@ def permeable(rs, kp, h0, k1, k2):
     return k1 * rs * (kp / h0**2) ** k2
 
 
+LAW_NAMES = {
+    "synolakis_nonbreaking": "Synolakis (1987), non-breaking",
+    "li_raichlen": "Li & Raichlen (2001)",
+    "hughes_nonbreaking": "Hughes (2004), non-breaking",
+    "hughes_breaking": "Hughes (2004), breaking",
+    "synolakis_breaking": "Synolakis (1987), breaking 1:20",
+}
+"""Readable names of the laws of :func:`law_predictions`, with their source."""
+
+
 def law_predictions(eps: float, slope_cot: float) -> dict[str, float]:
     """``R/h0`` of every law that applies to the wave's regime, by name (for reports).
 

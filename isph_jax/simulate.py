@@ -434,7 +434,10 @@ def run(
             config,
             neighbours=config.neighbours._replace(row_capacity=stored.row_capacity, capacity=stored.capacity),
         )
-        writer = io.RunWriter.reopen(out, toml, n_frames)
+        try:
+            writer = io.RunWriter.reopen(out, toml, n_frames)
+        except (OSError, KeyError) as err:
+            raise ckpt.CheckpointError(f"cannot resume {out}: its frames do not match the checkpoint ({err})") from err
     else:
         writer = io.RunWriter(out, toml) if out is not None else None
     frames: list[Frame] = []
