@@ -84,7 +84,18 @@ def test_closed_form_matches_numpy_and_scipy(noisy, closed_fit):
     assert closed_fit.rms_log_residual == pytest.approx(np.sqrt(np.mean(residual**2)), rel=1e-10)
 
 
-def test_optax_matches_closed_form(optax_fit, closed_fit):
+def test_optax_matches_closed_form(optax_fit, closed_fit, validation):
+    gap = max(abs(optax_fit.k1 / closed_fit.k1 - 1), abs(optax_fit.k2 / closed_fit.k2 - 1))
+    validation(
+        "calibrate-optax",
+        "optax fit of k1, k2 on synthetic runups from the law (12 points, log-normal noise)",
+        "",
+        "closed-form least squares",
+        f"k1, k2 equal to {gap:.0e} relative; k1 = {optax_fit.k1:.4f} +- {optax_fit.k1_se:.4f} "
+        f"(true {K1}), k2 = {optax_fit.k2:.4f} +- {optax_fit.k2_se:.4f} (true {K2})",
+        gap < 1e-6,
+        "1e-6",
+    )
     assert closed_fit.method == "closed-form" and closed_fit.iterations == 0
     assert optax_fit.k1 == pytest.approx(closed_fit.k1, rel=1e-6)
     assert optax_fit.k2 == pytest.approx(closed_fit.k2, rel=1e-6)

@@ -77,26 +77,50 @@ def test_run_is_a_clean_runup(flume):
     assert energy > 0
 
 
-def test_forward_mode_matches_finite_differences(flume):
+def test_forward_mode_matches_finite_differences(flume, validation):
     """d(R, R_smooth, KE) / d(ln Kp, H/h0) from jacfwd vs central differences at two step sizes."""
-    _, _, f, x0, _, jac = flume
-    for k, (eps_small, eps_large) in enumerate(((1e-5, 1e-4), (1e-6, 1e-5))):
-        fd_small, fd_large = _central(f, x0, k, eps_small), _central(f, x0, k, eps_large)
-        scale = np.abs(jac[:, k]).max()
+    run, _, f, x0, _, jac = flume
+    steps = ((1e-5, 1e-4), (1e-6, 1e-5))
+    fd = [(_central(f, x0, k, small), _central(f, x0, k, large)) for k, (small, large) in enumerate(steps)]
+    scales = [np.abs(jac[:, k]).max() for k in range(len(steps))]
+    worst = max(float(np.max(np.abs(jac[:, k] - fd[k][0]))) / scales[k] for k in range(len(steps)))
+    validation(
+        "diff-jvp-vs-fd",
+        "derivatives through whole runs: jacfwd of R, smooth R, KE in ln Kp and H/h0",
+        "",
+        "central differences of whole runs at two step sizes (PPE tol 1e-12)",
+        f"{run.n_steps} steps, {run.particles.kind.shape[0]} particles: largest difference {worst:.1e} of the "
+        f"column's scale; dR/dlnKp = {jac[0, 0]:.6g} m (FD {fd[0][0][0]:.6g})",
+        all(np.allclose(jac[:, k], fd[k][0], rtol=RTOL, atol=RTOL * scales[k]) for k in range(len(steps))),
+        f"{RTOL:g}",
+        run.scene.numerics.dp,
+    )
+    for k, (fd_small, fd_large) in enumerate(fd):
         # Both step sizes agree (no discrete event between the perturbed runs) ...
-        np.testing.assert_allclose(fd_small, fd_large, rtol=1e-3, atol=1e-3 * scale)
+        np.testing.assert_allclose(fd_small, fd_large, rtol=1e-3, atol=1e-3 * scales[k])
         # ... and the derivative is the finite difference.
-        np.testing.assert_allclose(jac[:, k], fd_small, rtol=RTOL, atol=RTOL * scale)
+        np.testing.assert_allclose(jac[:, k], fd_small, rtol=RTOL, atol=RTOL * scales[k])
     # Permeability changes the runup at this time (the Ergun drag acts in the beach).
     assert abs(jac[0, 0]) > 1e-4
 
 
-def test_reverse_mode_equals_forward_mode(flume):
+def test_reverse_mode_equals_forward_mode(flume, validation):
     """grad of R (the maximising particle's elevation) and of KE through checkpointed chunks = jacfwd."""
     _, _, f, x0, _, jac = flume
     pick = jnp.array([0, 2])
     rev = np.asarray(jax.jit(jax.jacrev(lambda x: f(x)[0][pick]))(x0))
     fwd = jac[np.asarray(pick)]
+    gap = float(np.max(np.abs(rev - fwd)) / np.abs(fwd).max())
+    validation(
+        "diff-grad",
+        "reverse mode through checkpointed chunks: grad of R and KE",
+        "",
+        "jacfwd",
+        f"equal to {gap:.0e} of the largest derivative",
+        np.allclose(rev, fwd, rtol=1e-8, atol=1e-12 * np.abs(fwd).max()),
+        "1e-8",
+        flume[0].scene.numerics.dp,
+    )
     np.testing.assert_allclose(rev, fwd, rtol=1e-8, atol=1e-12 * np.abs(fwd).max())
 
 
@@ -125,7 +149,7 @@ def test_porosity_derivative_over_a_short_run():
     np.testing.assert_allclose(float(tangent), fd[0], rtol=RTOL)
 
 
-def test_vmap_over_permeability_equals_separate_runs():
+def test_vmap_over_permeability_equals_separate_runs(validation):
     scene = load_scene(
         "steep-porous-beach", {**SHORT_FLUME, "numerics.ppe_tol": 1e-8, "numerics.ppe_max_residual": 1e-6}
     )
@@ -140,11 +164,25 @@ def test_vmap_over_permeability_equals_separate_runs():
     batched = jax.jit(jax.vmap(one))(log_kp)
     series = D.simulate_batch(run, base._replace(log_permeability=log_kp))
     np.testing.assert_allclose(np.asarray(series.kinetic_energy), np.asarray(batched[1]), rtol=1e-12)
-    single = one
-    for k, lk in enumerate(log_kp):
-        alone = single(lk)
-        assert int(alone[3]) == 0 and int(batched[3][k]) == 0
-        for a, b in zip(alone[:3], batched[:3], strict=True):
+    alone = [one(lk) for lk in log_kp]
+    gap = max(
+        float(np.max(np.abs(np.asarray(b[k]) - np.asarray(a))))
+        for k, run_k in enumerate(alone)
+        for a, b in zip(run_k[:3], batched[:3], strict=True)
+    )
+    validation(
+        "diff-vmap",
+        "vmap over 4 Kp",
+        "",
+        "4 separate runs",
+        f"largest difference {gap:.1e} (runup, kinetic energy, positions)",
+        gap < 1e-10,
+        "1e-10",
+        scene.numerics.dp,
+    )
+    for k, run_k in enumerate(alone):
+        assert int(run_k[3]) == 0 and int(batched[3][k]) == 0
+        for a, b in zip(run_k[:3], batched[:3], strict=True):
             np.testing.assert_allclose(np.asarray(b[k]), np.asarray(a), rtol=0, atol=1e-10)
     # The batch members differ (the drag acts): the runs are not trivially equal.
     assert float(jnp.ptp(batched[1])) > 1e-6

@@ -22,14 +22,24 @@ from isph_jax.pressure import pressure_acceleration
 from isph_jax.scene.build import lattice_fill
 
 
-def test_kernel_integrates_to_one():
+def test_kernel_integrates_to_one(validation):
     # 2D integral = int_0^{2h} W(r) 2 pi r dr, by Gauss-Legendre with 200 nodes:
     # the integrand is a polynomial of degree 6 in r, so the quadrature is exact to rounding.
     h = 0.37
     x, w = np.polynomial.legendre.leggauss(200)
     r = (x + 1) * h  # maps [-1, 1] to [0, 2h]
     integrand = np.asarray(wendland_c2(jnp.asarray(r**2), h)) * 2 * math.pi * r
-    assert np.sum(w * integrand) * h == pytest.approx(1.0, abs=1e-12)
+    total = np.sum(w * integrand) * h
+    validation(
+        "core-kernel",
+        "Wendland C2 kernel integral",
+        "",
+        "exact (1)",
+        f"|integral - 1| = {abs(total - 1):.0e}",
+        abs(total - 1) < 1e-12,
+        "1e-12",
+    )
+    assert total == pytest.approx(1.0, abs=1e-12)
 
 
 def test_kernel_vanishes_outside_support_and_gradient_matches_derivative():

@@ -17,14 +17,24 @@ def _lists(idx, n):
 
 
 @pytest.mark.parametrize("period", [None, 1.0])
-def test_random_points_match_brute_force(period):
+def test_random_points_match_brute_force(period, validation):
     rng = np.random.default_rng(0)
     pos = rng.uniform(0, 1, (1500, 2))
     cutoff = 0.06
     spec = allocate(pos, cutoff, ((0, 1), (0, 1)), period)
     idx, overflow, outside = jax.jit(update, static_argnums=1)(jnp.asarray(pos), spec)
     assert not overflow and not outside
-    assert _lists(idx, len(pos)) == brute_force_neighbours(pos, cutoff, period)
+    same = _lists(idx, len(pos)) == brute_force_neighbours(pos, cutoff, period)
+    validation(
+        f"core-neighbours-{'periodic' if period else 'open'}",
+        "cell-list neighbour lists, 1500 random points",
+        "periodic in x" if period else "open",
+        "brute force",
+        "identical" if same else "differ",
+        same,
+        "exact",
+    )
+    assert same
 
 
 @pytest.mark.parametrize("period", [None, 0.4])

@@ -17,6 +17,7 @@ from isph_jax.pairs import pair_geometry
 from isph_jax.physics import porosity as po
 from isph_jax.physics.free_surface import porous_surface_ratio
 from isph_jax.physics.resistance import FORCHHEIMER, ergun_coefficients, implicit_drag
+from isph_jax.scene.schema import permeability_of
 from isph_jax.simulate import prepare
 from isph_jax.state import Kind
 
@@ -42,7 +43,7 @@ def test_kozeny_carman_of_the_liu_dam():
     assert isph.scene.schema.permeability_of(scene) == pytest.approx(7.624e-7, rel=1e-3)
 
 
-def test_porosity_is_one_in_clear_water_nw_in_the_medium_and_monotone_between(tank):
+def test_porosity_is_one_in_clear_water_nw_in_the_medium_and_monotone_between(tank, validation):
     h = float(tank.params.h)
     x = np.linspace(0.0, 0.3, 601)  # from the left wall to the block's centre, at mid-depth
     nw = _porosity_at(tank, np.stack([x, np.full_like(x, 0.15)], axis=1))
@@ -54,6 +55,21 @@ def test_porosity_is_one_in_clear_water_nw_in_the_medium_and_monotone_between(ta
     assert np.allclose(nw[x > face + 2.0 * h], NW, atol=0.02 * (1.0 - NW))
     f = (1.0 - nw) / (1.0 - NW)
     start, end = np.argmax(f > 0.05), np.argmax(f > 0.95)
+    clear = nw[x < face - 2.0 * h - 1e-9]
+    deep = nw[x > face + 2.0 * h]
+    monotone = bool(np.all(np.diff(nw[start : end + 1]) < 0.0))
+    width = (x[end] - x[start]) / h
+    validation(
+        "porous-field",
+        "apparent porosity across a block face",
+        "",
+        "PHYSICS.md section 3: 1 in clear water, Nw inside, monotone over about 2h",
+        f"{clear.min():g} beyond 2h outside; {deep.min():.4f} .. {deep.max():.4f} beyond 2h inside (Nw = {NW}); "
+        f"{'monotone' if monotone else 'not monotone'}, 5-95 % over {width:.2f} h",
+        bool(np.all(clear == 1.0)) and np.allclose(deep, NW, atol=0.02 * (1 - NW)) and monotone and 1 < width < 3,
+        "2 % of 1 - Nw; 1 .. 3 h",
+        tank.scene.numerics.dp,
+    )
     assert np.all(np.diff(nw[start : end + 1]) < 0.0)  # monotone through the transition
     assert 1.0 * h < x[end] - x[start] < 3.0 * h  # about 2h thick
 
@@ -86,7 +102,7 @@ def _terminal(kp, nw=NW, g=G):
 
 
 @pytest.mark.parametrize("kp", [1.21e-10, 1.0e-10, 3.02e-7, 1.21e-4])
-def test_implicit_drag_is_stable_and_converges_to_the_terminal_velocity(kp):
+def test_implicit_drag_is_stable_and_converges_to_the_terminal_velocity(kp, validation):
     dt = 2.5e-4  # the study's time step: alpha dt = 5e3 at Kp = 1e-10, far past explicit stability (2)
     nw = jnp.full(1, NW, jnp.float64)
     alpha, beta = ergun_coefficients(nw, NW, kp, NU, "local")
@@ -97,6 +113,16 @@ def test_implicit_drag_is_stable_and_converges_to_the_terminal_velocity(kp):
         u = implicit_drag(v, dt, alpha, beta)
         assert float(jnp.linalg.norm(u)) <= float(jnp.linalg.norm(v)) + 1e-15  # it only ever slows down
         speeds.append(float(u[0, 0]))
+    gap = abs(speeds[-1] / _terminal(kp) - 1)
+    validation(
+        f"porous-drag-{kp:.2e}",
+        "point-implicit Ergun drag from rest, dt = 2.5e-4 s",
+        f"Kp = {kp:.2e} m^2",
+        "root of g = alpha u + beta u^2 (numpy.roots)",
+        f"monotone from rest, never speeds up, ends {gap:.0e} from the root",
+        bool(np.all(np.diff(speeds) >= -1e-15)) and gap < 1e-9,
+        "1e-9",
+    )
     assert np.all(np.diff(speeds) >= -1e-15)  # no overshoot from rest
     assert speeds[-1] == pytest.approx(_terminal(kp), rel=1e-9)
 
@@ -123,7 +149,7 @@ def test_drag_is_differentiable_in_log_permeability():
     assert grad == pytest.approx(fd, rel=1e-6)
 
 
-def test_free_surface_of_a_saturated_block(tank):
+def test_free_surface_of_a_saturated_block(tank, validation):
     """Section 6: no particle inside the wet block is flagged; its top surface is; the classical test flags all."""
     sim = tank
     r, p = sim.state.position, sim.params
@@ -138,14 +164,26 @@ def test_free_surface_of_a_saturated_block(tank):
     interior = block & (R[:, 1] < h0 - 2 * h)
     top = block & (R[:, 1] > R[block, 1].max() - 0.5 * sim.layout.porous.spacing)
     assert interior.sum() > 50 and top.sum() >= 5
+    classical = float(p.mass) * np.asarray(jnp.sum(pairs.w, axis=1)) / (float(p.density) * float(p.lattice_sum))
+    validation(
+        "porous-free-surface",
+        "free surface of a saturated porous block",
+        "",
+        "section 6: interior not flagged, top flagged",
+        f"{int(np.sum(ratio[interior] < theta))} of {int(interior.sum())} interior particles flagged, "
+        f"{int(np.sum(ratio[top] < theta))} of {int(top.sum())} top ones; the classical sum m W / rho_w would flag "
+        f"{int(np.sum(classical[interior] < theta))} interior ones",
+        bool(np.all(ratio[interior] >= theta) and np.all(ratio[top] < theta)),
+        "none / all",
+        sim.scene.numerics.dp,
+    )
     assert np.all(ratio[interior] >= theta)
     assert np.all(ratio[top] < theta)
-    classical = float(p.mass) * np.asarray(jnp.sum(pairs.w, axis=1)) / (float(p.density) * float(p.lattice_sum))
     assert np.all(classical[interior] < theta)  # sum m W / rho_w reads about Nw there
 
 
 @pytest.mark.parametrize("kp", KP_STUDY)
-def test_porous_channel_reaches_the_terminal_velocity(kp):
+def test_porous_channel_reaches_the_terminal_velocity(kp, validation):
     """Section 10: periodic flow driven by g = 9.81 m/s^2 through Nw = 0.49, mean intrinsic velocity within 2 %."""
     scene = isph.load_scene("porous-channel", {"permeability": kp, "t_end": 0.1, "output_interval": 0.05})
     result = isph.run(scene)
@@ -159,6 +197,17 @@ def test_porous_channel_reaches_the_terminal_velocity(kp):
     # them, see scene.build.porous_container) slow the water next to them.
     middle = (z > 0.25 * height) & (z < 0.75 * height)
     u = frame.velocity[fluid][middle, 0]
+    ratio = u.mean() / _terminal(kp)
+    validation(
+        f"porous-channel-{kp:.2e}",
+        "porous channel, Nw = 0.49",
+        f"Kp = {kp:.2e} m^2",
+        "terminal intrinsic velocity (section 10)",
+        f"mean velocity in the middle half {ratio:.4f} of the root at 0.1 s",
+        abs(ratio - 1) < 0.02,
+        "2 %",
+        scene.numerics.dp,
+    )
     assert u.mean() == pytest.approx(_terminal(kp), rel=0.02)
 
 
@@ -208,12 +257,24 @@ def test_porous_still_water_runs_clean(porous_still_water):
     "pressure RMS 4.3 % of rho g h0 inside the block and 4.6 % outside, RMS speed 0.114 m/s "
     "(local: 4.2 %, 5.3 %, 0.081 m/s; interior: 6.7 %, 8.6 %, 0.201 m/s)",
 )
-def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porous_still_water):
+def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porous_still_water, validation):
     """Section 10: P = rho_w g (h0 - z) within 2 % RMS inside and outside the block after 1 s."""
     scene, result = porous_still_water
     g = scene.geometry
-    rms_in, rms_out = _rms_inside_outside(
-        result.frames[-1], g.water_depth, g.block_start, g.block_start + g.block_width
+    last = result.frames[-1]
+    rms_in, rms_out = _rms_inside_outside(last, g.water_depth, g.block_start, g.block_start + g.block_width)
+    fluid = last.kind == Kind.FLUID
+    speed = np.sqrt(np.mean(np.sum(last.velocity[fluid] ** 2, axis=1)))
+    validation(
+        "porous-still-water-pressure",
+        f"porous still water (block through the surface, Kp = {permeability_of(scene):.3g}), 1 s",
+        "",
+        "rho g (h0 - z) within 2 % RMS",
+        f"RMS {rms_in:.1%} inside, {rms_out:.1%} outside, RMS speed {speed:.3f} m/s "
+        f"(drag weight {scene.porous.drag_weight})",
+        rms_in < 0.02 and rms_out < 0.02,
+        "2 %",
+        scene.numerics.dp,
     )
     assert rms_in < 0.02 and rms_out < 0.02
 

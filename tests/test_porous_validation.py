@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 pytestmark = pytest.mark.slow
 
 
-def test_porous_dam_break_free_surface_against_liu_1999(tmp_path):
+def test_porous_dam_break_free_surface_against_liu_1999(tmp_path, validation):
     import porous_dam_break as bench
 
     if not bench.DATA.exists():
@@ -41,16 +41,42 @@ def test_porous_dam_break_free_surface_against_liu_1999(tmp_path):
     ]
     assert np.all(np.diff(upstream) < 0), upstream
     downstream = [y for x, y in zip(rows[2.0]["x"], rows[2.0]["simulated"], strict=True) if x > 0.65]
+    rise = np.mean(downstream) - scene.geometry.downstream_depth
+    drains = bool(np.all(np.diff(upstream) < 0))
+    validation(
+        "porous-dam-break",
+        f"porous dam break, t = {min(rows):g} .. {max(rows):g} s ({scene.porous.drag_weight} drag)",
+        "",
+        "Liu et al. 1999, measured surfaces",
+        "RMS " + ", ".join(f"{100 * rows[t]['rms_m']:.1f}" for t in sorted(rows)) + " cm; the reservoir level "
+        f"{'falls' if drains else 'does not fall'} at every time 0.4 .. 2.0 s; downstream layer +{1e3 * rise:.1f} mm "
+        "at 2 s",
+        drains and rise > 0.002,
+        "drains; layer rises > 2 mm",
+        scene.numerics.dp,
+    )
     assert np.mean(downstream) > scene.geometry.downstream_depth + 0.002
 
 
 @pytest.mark.parametrize("permeability", [1.21e-10, 1.21e-4])
-def test_steep_porous_beach_at_the_permeability_extremes_runs_clean(permeability):
+def test_steep_porous_beach_at_the_permeability_extremes_runs_clean(permeability, validation):
     """H/h0 = 0.25 on the 1:2.08 permeable beach: no NaN, a converged PPE at every step, a runup."""
     scene = isph.load_scene(
         "steep-porous-beach", {"dp": 0.02, "height_ratio": 0.25, "permeability": permeability, "t_end": 4.5}
     )
     summary = isph.run(scene, keep_frames=False).summary
+    clean = summary["status"] == "ok" and summary["max_ppe_residual"] <= scene.numerics.ppe_max_residual
+    validation(
+        f"porous-extremes-{permeability:.3g}",
+        f"steep permeable beach, H/h0 = 0.25 ({scene.porous.drag_weight} drag)",
+        f"Kp = {permeability:.3g} m^2",
+        "runs to 4.5 s, no NaN, converged PPE",
+        f"status {summary['status']}, max PPE residual {summary['max_ppe_residual']:.1e}, "
+        f"{summary['steps']} steps, R/h0 = {summary['runup_over_h0']}",
+        clean,
+        f"residual <= {scene.numerics.ppe_max_residual:g}",
+        scene.numerics.dp,
+    )
     assert summary["status"] == "ok"
     assert summary["max_ppe_residual"] <= scene.numerics.ppe_max_residual
     assert summary["runup_over_h0"] is not None and np.isfinite(summary["runup_over_h0"])

@@ -57,7 +57,7 @@ def test_negative_laplacian_is_symmetric_positive_definite():
     assert np.linalg.eigvalsh(A).min() > 0
 
 
-def test_cg_solution_matches_dense_solve_and_reports_true_residual():
+def test_cg_solution_matches_dense_solve_and_reports_true_residual(validation):
     pos, pairs, coeff, unknown, dummy, rng = _setup(1)
     n = len(pos)
     source = jnp.asarray(rng.normal(size=n) * 1e3)
@@ -65,6 +65,16 @@ def test_cg_solution_matches_dense_solve_and_reports_true_residual():
     sol = solve_pressure(pairs, coeff, source, unknown, dummy, offset, jnp.zeros(n), 1e-10, 2000)
     A, keep = _dense(pairs, coeff, unknown)
     p_dense = np.linalg.solve(A, -np.asarray(source)[keep])
+    gap = np.abs(np.asarray(sol.pressure)[keep] - p_dense).max() / np.abs(p_dense).max()
+    validation(
+        "core-ppe-cg",
+        "PPE: matrix-free CG with Jacobi preconditioner",
+        "",
+        "dense assembly and numpy.linalg.solve",
+        f"CG = dense solve to {gap:.0e} of max |P|; true residual {float(sol.residual):.0e}",
+        gap < 1e-7,
+        "1e-7",
+    )
     np.testing.assert_allclose(np.asarray(sol.pressure)[keep], p_dense, rtol=1e-7, atol=1e-7 * np.abs(p_dense).max())
     assert float(sol.residual) < 1e-9
     assert np.all(np.asarray(sol.pressure)[~np.asarray(unknown)] == 0.0)

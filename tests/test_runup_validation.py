@@ -16,6 +16,7 @@ from __future__ import annotations
 import pytest
 
 import isph_jax as isph
+from isph_jax.runup import LAW_NAMES
 
 UNDER_RESOLVED = "runup not converged at dp = 0.01 m; measured {} against the law (benchmarks/runup_laws.py)"
 CASES = [
@@ -47,9 +48,21 @@ T_END = {"steep-solid": 4.5, "mild-solid": 10.0}
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("scene_name", "height_ratio", "law"), CASES)
-def test_runup_against_the_laws(scene_name, height_ratio, law):
+def test_runup_against_the_laws(scene_name, height_ratio, law, validation):
     scene = isph.load_scene(scene_name, dp=0.01, height_ratio=height_ratio, t_end=T_END[scene_name])
     s = isph.run(scene, keep_frames=False).summary
+    error = s["runup_over_h0"] / s["laws_runup_over_h0"][law] - 1
+    validation(
+        f"runup-{scene_name}-{height_ratio:g}",
+        f"{scene_name.partition('-')[0]} solid slope 1:{s['slope_cot']:g}, paddle"
+        + (" (breaking)" if s["breaking_expected"] else ""),
+        f"H/h0 = {height_ratio:g}",
+        LAW_NAMES[law],
+        f"R/h0 = {s['runup_over_h0']:.3f} against {s['laws_runup_over_h0'][law]:.3f}: {error:+.1%}",
+        s["status"] == "ok" and abs(error) < 0.15,
+        "15 %",
+        scene.numerics.dp,
+    )
     assert s["status"] == "ok"
     assert s["max_ppe_residual"] <= scene.numerics.ppe_max_residual
     assert s["breaking_expected"] == (scene_name == "mild-solid")

@@ -15,6 +15,11 @@ from isph_jax import Kind
 from .helpers import load_reference
 
 RHO, G = 1000.0, 9.81
+REFERENCE_NAMES = {
+    "koshizuka_oka_1996.txt": "Koshizuka & Oka 1996",
+    "martin_moyce_1952_a2p25in.txt": "Martin & Moyce 1952, a = 2.25 in",
+    "martin_moyce_1952_a1p125in.txt": "Martin & Moyce 1952, a = 1.125 in",
+}
 
 
 def _hydrostatic_rms(frame, h0):
@@ -31,7 +36,7 @@ def still_water():
     return scene, isph.run(scene)
 
 
-def test_still_water_stays_hydrostatic_for_one_second(still_water):
+def test_still_water_stays_hydrostatic_for_one_second(still_water, validation):
     scene, result = still_water
     assert result.summary["status"] == "ok"
     assert result.summary["max_ppe_residual"] <= scene.numerics.ppe_max_residual
@@ -39,17 +44,41 @@ def test_still_water_stays_hydrostatic_for_one_second(still_water):
     # Tolerance 3 % RMS of rho g h0: the Dirichlet condition P = 0 sits at the
     # centres of the surface particles, half a row (0.0093 m) below the water
     # line, a first-order error of 0.0093 / 0.4 = 2.3 % at every particle; the
-    # rest is the particle-scale noise (measured 1.5 % at 1 s).
-    for frame in result.frames:
-        assert _hydrostatic_rms(frame, h0) < 0.03
+    # rest is the particle-scale noise (measured: 2.5 % RMS at 1 s).
+    rms = [_hydrostatic_rms(frame, h0) for frame in result.frames]
+    validation(
+        "core-still-water-pressure",
+        "still water, 0.4 m deep, t = 0 .. 1 s",
+        "",
+        "rho g (h0 - z)",
+        f"{rms[-1]:.1%} RMS at 1 s (largest {max(rms):.1%}); P = 0 at the surface particles' centres, half a row "
+        "below the water line, alone accounts for 2.3 %",
+        max(rms) < 0.03,
+        "3 %",
+        scene.numerics.dp,
+    )
+    assert max(rms) < 0.03
 
 
-def test_still_water_particles_stay_put(still_water):
+def test_still_water_particles_stay_put(still_water, validation):
     scene, result = still_water
     first, last = result.frames[0], result.frames[-1]
     fluid = last.kind == Kind.FLUID
     h0 = scene.geometry.water_depth
     speed = np.linalg.norm(last.velocity[fluid], axis=1)
+    rms = np.sqrt(np.mean(speed**2))
+    moved = np.abs(last.position[fluid] - first.position[fluid]).max() / scene.numerics.dp
+    validation(
+        "core-still-water-rest",
+        "still water at rest after 1 s",
+        "",
+        "RMS speed < 0.2 % sqrt(g h0); no particle moves a spacing",
+        f"RMS speed {rms:.2g} m/s ({rms / np.sqrt(G * h0):.2%}); max speed {speed.max():.2g} m/s; largest "
+        f"displacement {moved:.2f} dp",
+        rms < 0.002 * np.sqrt(G * h0) and moved < 1,
+        "0.2 %, 1 dp",
+        scene.numerics.dp,
+    )
     # "At rest": RMS speed below 0.2 % of the long-wave speed sqrt(g h0) = 1.98 m/s,
     # i.e. under 2 % of the particle speeds of the solitary waves this solver is for
     # (0.1 .. 0.3 sqrt(g h0)). Measured 2.2e-3 m/s = 0.11 %.
@@ -88,12 +117,23 @@ def dam_break():
 @pytest.mark.parametrize(
     "reference", ["koshizuka_oka_1996.txt", "martin_moyce_1952_a2p25in.txt", "martin_moyce_1952_a1p125in.txt"]
 )
-def test_dam_break_front_against_experiments(dam_break, reference):
+def test_dam_break_front_against_experiments(dam_break, reference, validation):
     scene, result = dam_break
     data = load_reference(f"dam_break/{reference}")
     data = data[(data[:, 0] > 0) & (data[:, 0] <= 3.0)]
     T, Z = _front(result.frames, result.summary["geometry_built"]["column_width"], _ax(scene))
-    error = np.abs(np.interp(data[:, 0], T, Z) - data[:, 1]) / data[:, 1]
+    signed = (np.interp(data[:, 0], T, Z) - data[:, 1]) / data[:, 1]
+    error = np.abs(signed)
+    validation(
+        f"core-dam-break-{reference.removesuffix('.txt')}",
+        "dam break front, T <= 3",
+        REFERENCE_NAMES[reference],
+        "measured front",
+        f"mean relative error {error.mean():.1%} (front {'ahead of' if signed.mean() > 0 else 'behind'} the data)",
+        error.mean() < 0.05,
+        "5 %",
+        "a/20",
+    )
     assert error.mean() < 0.05
 
 
@@ -124,18 +164,31 @@ def poiseuille_velocity(z, t, L, F, nu, terms=100):
     return u
 
 
-def test_poiseuille_developing_profile():
+def test_poiseuille_developing_profile(validation):
     # H = 1 mm, F = 1e-4 m/s^2, nu = 1e-6 m^2/s (u_max = 1.25e-5 m/s), 40 particles across;
     # the profile develops over ~H^2/nu = 1 s. Tolerance: 2 % of u_max at every frame.
     scene = isph.load_scene("poiseuille", t_end=0.5, output_interval=0.1)
     result = isph.run(scene)
     L, F, nu = scene.geometry.channel_height, scene.physics.gravity[0], scene.physics.viscosity
     u_max = F * L**2 / (8 * nu)
+    errors = []
     for frame in result.frames[1:]:
         fluid = frame.kind == Kind.FLUID
         z = frame.position[fluid, 1]
         exact = poiseuille_velocity(z, frame.time, L, F, nu)
-        assert np.abs(frame.velocity[fluid, 0] - exact).max() < 0.02 * u_max
+        errors.append(np.abs(frame.velocity[fluid, 0] - exact).max() / u_max)
+    times = ", ".join(f"{f.time:g}" for f in result.frames[1:])
+    validation(
+        "core-poiseuille",
+        "Poiseuille start-up",
+        "",
+        "Morris et al. 1997 series",
+        f"max error {', '.join(f'{e:.1%}' for e in errors)} of u_max at t = {times} s",
+        max(errors) < 0.02,
+        "2 %",
+        "H/40",
+    )
+    assert max(errors) < 0.02
 
 
 def crest_time_and_height(t: np.ndarray, eta: np.ndarray) -> tuple[float, float]:
@@ -147,7 +200,7 @@ def crest_time_and_height(t: np.ndarray, eta: np.ndarray) -> tuple[float, float]
     return float(t[i] + off * (t[i + 1] - t[i])), float(y1 - 0.25 * (y0 - y2) * off)
 
 
-def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path):
+def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path, validation):
     """A paddle-made solitary wave, H/h0 = 0.2, h0 = 0.21 m, dp = 0.02 m (2100 fluid particles).
 
     Gauges at 1.5 m (about 7 h0 from the paddle, where the wave has formed) and 3.0 m; the end wall
@@ -168,4 +221,15 @@ def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path):
     # Celerity within 3 % of sqrt(g (h0 + H)) between the gauges (measured -1.3 %); the crest
     # times are good to about 1 ms (a tenth of the sampling interval), 0.1 % of the 0.97 s between them.
     c = 1.5 / (t2 - t1)
-    assert c == pytest.approx(np.sqrt(G * (h0 + H)), rel=0.03)
+    c_ref = np.sqrt(G * (h0 + H))
+    validation(
+        "wave-solitary-flat",
+        "solitary wave on a flat bed, paddle, H/h0 = 0.2, h0 = 0.21 m",
+        "",
+        "target H; sqrt(g (h0 + H))",
+        f"height {eta1 / H:.3f} H at 1.5 m; celerity 1.5 -> 3 m {c / c_ref - 1:+.1%}",
+        abs(eta1 / H - 1) < 0.05 and abs(c / c_ref - 1) < 0.03,
+        "5 %, 3 %",
+        scene.numerics.dp,
+    )
+    assert c == pytest.approx(c_ref, rel=0.03)

@@ -47,7 +47,7 @@ def test_velocity_is_the_derivative_of_position(motion):
     np.testing.assert_allclose(np.asarray(wm.paddle_acceleration(t, H, H0, G, motion)), np.asarray(acc_fd), atol=1e-7)
 
 
-def test_exact_motion_solves_the_implicit_relation():
+def test_exact_motion_solves_the_implicit_relation(validation):
     """``X = (2 eps / beta) tanh(beta (c t' - X) / 2)`` to rounding, with X shifted to start at 0."""
     H = 0.4 * H0
     eps = H / H0
@@ -58,6 +58,16 @@ def test_exact_motion_solves_the_implicit_relation():
     x0 = -(2 * eps / beta) * np.tanh(wm.START_THETA)  # X at t = 0 of the unshifted motion
     x = x_shifted + x0
     ts = t - float(wm.start_delay(H, H0, G))
+    gap = np.abs(x - (2 * eps / beta) * np.tanh(beta * (c * ts - x) / 2)).max()
+    validation(
+        "wave-paddle",
+        "piston paddle motion, H/h0 = 0.4",
+        "",
+        "the implicit Rayleigh relation",
+        f"solved to {gap:.0e} m",
+        gap < 1e-13,
+        "1e-13 m",
+    )
     np.testing.assert_allclose(x, (2 * eps / beta) * np.tanh(beta * (c * ts - x) / 2), atol=1e-13)
 
 
