@@ -54,6 +54,7 @@ ORDER = (
     "porous-still-water",
     "porous-dam-break",
     "porous-extremes",
+    "porous-calm",
     "diff",
     "calibrate",
 )

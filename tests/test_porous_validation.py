@@ -81,3 +81,50 @@ def test_steep_porous_beach_at_the_permeability_extremes_runs_clean(permeability
     assert summary["max_ppe_residual"] <= scene.numerics.ppe_max_residual
     assert summary["runup_over_h0"] is not None and np.isfinite(summary["runup_over_h0"])
     assert 0.0 < summary["runup_ratio"] < 1.5
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: spurious motion inside a weakly resisting medium, which the drag damps at low Kp and not at "
+    "high Kp; measured at dp = 0.03 m: R/h0 = -0.024 at Kp = 1.21e-10 and 0.190 at 1.21e-4 m^2 after 1.0 s, RMS speed "
+    "inside the beach 0.009 and 0.24 m/s; with numerics.gamma = 1 (no density term) 0.004 / 0.155 / 0.237 at "
+    "1.21e-10 / 3.02e-7 / 1.21e-4 after 1.2 s (solid slope: 0.007). This is why the simulated runup rises with Kp.",
+)
+def test_a_calm_permeable_beach_stays_calm(validation):
+    """A wave of H/h0 = 0.01 on the steep permeable beach runs up about as little as on the solid slope.
+
+    At rest the water in and in front of the beach should stay at rest: the runup of this tiny wave on the
+    solid slope is 0.007 h0 (measured at the same dp); 0.05 h0 allows for the coarse spacing at every Kp.
+    """
+    base = {
+        "numerics.dp": 0.03,
+        "wave.generation": "profile",
+        "wave.height_ratio": 0.01,
+        "wave.crest_x": 1.7,
+        "wave.tail_length": 0.4,
+        "wave.gauges": [2.0],
+        "run.t_end": 1.2,
+        "run.output_interval": 0.02,
+    }
+    runups = {}
+    for kp in (1.21e-10, 3.02e-7, 1.21e-4):
+        scene = isph.load_scene("steep-porous-beach", {**base, "porous.permeability": kp})
+        summary = isph.run(scene, keep_frames=False).summary
+        assert summary["status"] == "ok"
+        runups[kp] = summary["runup_over_h0"]
+    calm = all(r < 0.05 for r in runups.values())
+    validation(
+        "porous-calm-beach",
+        "calm permeable beach: H/h0 = 0.01 on the steep porous beach, 1.2 s",
+        "",
+        "runup about that of the solid slope (below 0.05 h0)",
+        "R/h0 = "
+        + " / ".join(f"{r:.3f}" for r in runups.values())
+        + " at Kp = "
+        + " / ".join(f"{k:.3g}" for k in runups)
+        + " m^2",
+        calm,
+        "0.05 h0",
+        base["numerics.dp"],
+    )
+    assert calm
