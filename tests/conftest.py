@@ -61,9 +61,26 @@ def validation(request):
     return record
 
 
+def pytest_runtest_logfinish(nodeid, location):
+    """Write the rows after every test, so an interrupted session keeps what it measured."""
+    if _CONFIG:
+        _write_rows(_CONFIG[0])
+
+
+_CONFIG: list = []
+
+
+def pytest_sessionstart(session):
+    _CONFIG[:] = [session.config]
+
+
 def pytest_sessionfinish(session):
-    path = session.config.getoption("--record-validation")
-    rows = session.config.stash[_ROWS]
+    _write_rows(session.config)
+
+
+def _write_rows(config):
+    path = config.getoption("--record-validation")
+    rows = config.stash[_ROWS]
     if not path or not rows:
         return
     path = Path(path)
