@@ -162,7 +162,9 @@ def relaxed(scene: Scene, layout: Layout, medium: Medium, spec) -> Layout:
     params = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), params_from_scene(scene))
     movable, interior = layout.relax
     fluid = layout.kind == 0
-    moved = np.asarray(porosity.relax_interfaces(layout.position, movable, interior, medium, params, spec, fluid))
+    moved = np.asarray(
+        porosity.relax_interfaces(layout.position, movable, interior, medium, params, spec, fluid, layout.pressure)
+    )
     shift = moved - layout.position
     rho, g = scene.physics.density, np.asarray(scene.physics.gravity)
     pressure = np.maximum(layout.pressure + rho * shift @ g, 0.0)

@@ -18,7 +18,7 @@ from . import neighbours, wavemaker
 from .neighbours import NeighbourSpec
 from .pairs import Pairs, gather, pair_geometry
 from .physics.free_surface import free_surface_mask, porous_surface_ratio, surface_density_ratio
-from .physics.porosity import Local, local_medium, straddles_surface
+from .physics.porosity import Local, local_medium
 from .physics.resistance import ergun_coefficients, implicit_drag
 from .physics.turbulence import sps_divergence, sps_stress_over_density, velocity_gradient
 from .physics.viscosity import laminar_viscosity, no_slip_factor
@@ -233,39 +233,40 @@ def corrector(
     particles: Particles,
     params: Params,
     dt,
-    interface=None,
+    porous: bool = False,
 ):
     """Steps 6-7: ``u = u* - dt grad P / rho`` at r*, ``r = r + dt (u^n + u^{n+1}) / 2``, next dt.
 
     The symmetric gradient of section 4 for every fluid particle except those on
     the free surface, which take the renormalised gradient (see
     :func:`~isph_jax.pressure.renormalised_pressure_acceleration`). With a
-    porous medium the pressure accelerates the pore water, ``-grad P / rho_w``
-    with the apparent volumes (:func:`~isph_jax.pressure.pore_pressure_acceleration`),
-    so that still water is hydrostatic, ``P = rho_w g (h0 - z)``, inside the
-    medium as outside (PHYSICS.md section 10); ``interface`` ``[n]`` bool
-    marks the particles whose support spans the medium's surface (see
-    :func:`~isph_jax.physics.porosity.straddles_surface`), which take the
-    renormalised gradient too: it is exact for the hydrostatic field whatever
-    the arrangement, where the symmetric forms are not (measured on the
-    porous still-water tank: 33 m/s^2 RMS imbalance under the exact
-    hydrostatic pressure with the symmetric form, 0.005 m/s^2 renormalised).
+    porous medium (``porous``) the pressure accelerates the pore water,
+    ``-grad P / rho_w`` with the apparent volumes
+    (:func:`~isph_jax.pressure.pore_pressure_acceleration`), so that still water
+    is hydrostatic, ``P = rho_w g (h0 - z)``, inside the medium as outside
+    (PHYSICS.md section 10). That form is conservative (pairwise antisymmetric)
+    at every interior particle, the medium's surface included: the
+    renormalised gradient there balanced the hydrostatic field exactly but is
+    not conservative, and measured on the porous still-water tank it made the
+    water beside the block's faces speed up without bound (RMS 0.02 -> 0.4 m/s
+    within 0.3 s at dp = 0.02 m; 0.114 m/s after 1 s at dp = 0.01 m). The
+    balance it gave is instead built into the initial positions
+    (:func:`~isph_jax.physics.porosity.relax_interfaces`).
     """
     fluid = particles.fluid
     rho = local.density
-    if interface is None:
-        a_p = pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
-    else:
+    if porous:
         a_p = pore_pressure_acceleration(
             system.pairs, p, rho, params.mass, params.density, particles.dummy, system.offset
         )
+    else:
+        a_p = pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
     a_p = a_p / local.gradient_factor[:, None]
-    inertia = None if interface is None else params.density
+    inertia = params.density if porous else None
     a_s, ok = renormalised_pressure_acceleration(
         system.pairs, p, rho, params.mass, particles.dummy, system.offset, inertia
     )
-    renormalised = system.surface if interface is None else system.surface | interface
-    a_p = jnp.where((renormalised & ok)[:, None], a_s, a_p)
+    a_p = jnp.where((system.surface & ok)[:, None], a_s, a_p)
     u_new = jnp.where(fluid[:, None], u_star + dt * a_p, u_star)
     r_new = jnp.where(fluid[:, None], r + 0.5 * dt * (u + u_new), r_star)
     dt_next = time_step(_max_norm(u_new, fluid), _max_norm(acc, fluid), params)
@@ -283,10 +284,10 @@ def make_step(config: StepConfig):
         medium = particles.medium if config.porous is not None else None
         local = local_medium(medium, r, params, periodic, particles.fluid)
         u_star, r_star, acc, body_accel = predictor(config, r, u, idx, local, particles, params, state.time, dt)
-        interface = None if config.porous is None else straddles_surface(local.porosity, idx)
         system = pressure_system(config, r_star, u_star, idx, local, particles, params, dt, body_accel)
         p, residual = pressure_solve(config, system, state.pressure, r_star, particles, params, body_accel)
-        u_new, r_new, dt_next = corrector(system, p, r, u, u_star, r_star, acc, local, particles, params, dt, interface)
+        porous = config.porous is not None
+        u_new, r_new, dt_next = corrector(system, p, r, u, u_star, r_star, acc, local, particles, params, dt, porous)
         finite = jnp.all(jnp.isfinite(u_new)) & jnp.all(jnp.isfinite(p)) & jnp.isfinite(residual)
         flags = (
             jnp.where(overflow, int(Flag.NEIGHBOUR_OVERFLOW), 0)

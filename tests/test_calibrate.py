@@ -277,13 +277,16 @@ def test_log_residual_root_stops_at_the_range_bound():
 
 @pytest.mark.slow
 def test_invert_permeability_through_the_simulator():
-    """The Kp of a runup simulated at Kp = 1e-5 m^2, from 3.02e-7 m^2, by forward-mode derivatives.
+    """The Kp of a runup simulated at Kp = 1e-9 m^2, from 1.21e-10 m^2, by forward-mode derivatives.
 
-    The short steep porous flume of tests/test_differentiable.py to 0.3 s.
-    Measured there: the runup is not monotone in Kp at the 30 % scale (4.9e-6
-    and 6.4e-6 m^2 give 0.02025 and 0.02006 m), so the permeability is
-    identified to within that scale: the test asserts the runup match and a Kp
-    within a factor of 2.
+    The short steep porous flume of tests/test_differentiable.py with the
+    wave started from its profile, to 0.4 s. Measured there (runup in m):
+    0.0220 / 0.0328 / 0.0344 / 0.0285 / 0.0285 / 0.0271 at Kp = 1.21e-10 /
+    1e-8 / 3.02e-7 / 1e-6 / 1e-5 / 1e-4 m^2: the runup rises with Kp up to
+    about 3e-7 m^2 and is nearly flat beyond 1e-6, where no runup identifies
+    a permeability. The target lies on the rising branch and the search
+    starts at its low end; the test asserts the runup match and a Kp within
+    a factor of 2.
     """
     import jax.numpy as jnp
 
@@ -291,15 +294,15 @@ def test_invert_permeability_through_the_simulator():
     from isph_jax.calibrate import invert_permeability
     from isph_jax.scene import load_scene
 
-    from .test_differentiable import SHORT_FLUME
+    from .test_differentiable import PROFILE_FLUME
 
     scene = load_scene(
-        "steep-porous-beach", {**SHORT_FLUME, "numerics.ppe_tol": 1e-8, "numerics.ppe_max_residual": 1e-6}
+        "steep-porous-beach", {**PROFILE_FLUME, "numerics.ppe_tol": 1e-8, "numerics.ppe_max_residual": 1e-6}
     )
-    run = D.prepare_run(scene, t_end=0.3, dt=1e-3)
+    run = D.prepare_run(scene, t_end=0.4, dt=1e-3)
     base = D.controls_of(scene)
-    observed = float(D.simulate(run, base._replace(log_permeability=jnp.log(1e-5))).runup)
-    fit = invert_permeability(run, base, observed)
+    observed = float(D.simulate(run, base._replace(log_permeability=jnp.log(1e-9))).runup)
+    fit = invert_permeability(run, base, observed, log_permeability0=float(np.log(1.21e-10)))
     assert fit.converged
     assert abs(np.log(fit.runup / observed)) <= 1e-3
-    assert 0.5 < fit.permeability / 1e-5 < 2.0
+    assert 0.5 < fit.permeability / 1e-9 < 2.0

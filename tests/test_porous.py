@@ -252,10 +252,11 @@ def test_porous_still_water_runs_clean(porous_still_water):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the water beside the block's faces does not come to rest: the two particle lattices "
-    "(dp and dp/sqrt(Nw)) meet there and keep exchanging particles; measured after 1 s at dp = 0.01 m: "
-    "pressure RMS 4.3 % of rho g h0 inside the block and 4.6 % outside, RMS speed 0.114 m/s "
-    "(local: 4.2 %, 5.3 %, 0.081 m/s; interior: 6.7 %, 8.6 %, 0.201 m/s)",
+    reason="the pressure sits below hydrostatic by a level that breathes in time: measured after 1 s at "
+    "dp = 0.01 m, pressure RMS 3.5 % of rho g h0 inside the block and 4.2 % outside, of which the mean is "
+    "-4.0 % (between -1.5 % and -6.1 % over the frames at 0.1 s intervals); RMS speed 0.027 m/s. The "
+    "Dirichlet P = 0 at the surface particles' centres, half a row below the water line, accounts for "
+    "1.4 % (clear) to 2.1 % (medium) of it",
 )
 def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porous_still_water, validation):
     """Section 10: P = rho_w g (h0 - z) within 2 % RMS inside and outside the block after 1 s."""
@@ -281,9 +282,8 @@ def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porou
 
 @pytest.mark.xfail(
     strict=True,
-    reason="same cause as the pressure: the water beside the block keeps moving; measured after 1 s at "
-    "dp = 0.01 m with porous.drag_weight = local: the water line at x = 0.08, 0.3 (in the block), 0.52 m "
-    "moved by -3.1, -0.5, -16 mm",
+    reason="the water line falls evenly by 1 % of the depth: measured after 1 s at dp = 0.01 m, at x = 0.08, "
+    "0.3 (in the block), 0.52 m by -2.7, -3.2, -3.2 mm (tolerance dp / 4 = 2.5 mm)",
 )
 def test_porous_still_water_level_does_not_drift(porous_still_water):
     """The water line read by gauges (porosity-aware fill) inside and outside the block stays within dp / 4."""

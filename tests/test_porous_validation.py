@@ -83,13 +83,6 @@ def test_steep_porous_beach_at_the_permeability_extremes_runs_clean(permeability
     assert 0.0 < summary["runup_ratio"] < 1.5
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: spurious motion inside a weakly resisting medium, which the drag damps at low Kp and not at "
-    "high Kp; measured at dp = 0.03 m after 1.2 s: R/h0 = -0.019 / 0.018 / 0.185 at Kp = 1.21e-10 / 3.02e-7 / "
-    "1.21e-4 m^2 (solid slope: 0.007), RMS speed inside the beach 0.24 m/s at 1.21e-4 (1.0 s); with "
-    "numerics.gamma = 1 (no density term) 0.004 / 0.155 / 0.237. This is why the simulated runup rises with Kp.",
-)
 def test_a_calm_permeable_beach_stays_calm(validation):
     """A wave of H/h0 = 0.01 on the steep permeable beach runs up about as little as on the solid slope.
 

@@ -36,7 +36,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..kernels import SUPPORT, wendland_c2
-from ..pairs import gather
 
 GRID_SPACING_DP = 0.25
 """Spacing of the fill grid in particle spacings dp."""
@@ -157,49 +156,84 @@ RELAX_ITERATIONS = 300
 
 
 def relax_interfaces(
-    position, movable, interior, medium: Medium, params, spec, fluid, iterations: int = RELAX_ITERATIONS
+    position,
+    movable,
+    interior,
+    medium: Medium,
+    params,
+    spec,
+    fluid,
+    pressure,
+    iterations: int = RELAX_ITERATIONS,
 ):
     """Initial positions ``[n, 2]`` with the lattice mismatch at the medium's surface relaxed away.
 
     Clear water and the medium sit on two lattices (spacing dp and dp/sqrt(Nw))
-    that cannot continue each other along an arbitrary boundary: as built, the
+    that cannot continue each other along an arbitrary boundary. As built, the
     particles beside it see a kernel sum up to 25 % short of what their
-    porosity asks for (gaps of up to half a spacing), which the free-surface
-    test (section 6) reads as surface, giving them P = 0 inside the water.
+    porosity asks for, and the pore-pressure force of the hydrostatic field
+    (:func:`~isph_jax.pressure.pore_pressure_acceleration`) does not balance
+    gravity there: its term ``P_i sum_j V_j grad W_ij`` is large wherever the
+    arrangement does not match the apparent volumes (measured on the porous
+    still-water tank at dp = 0.01 m: 33 m/s^2 RMS, 120 m/s^2 at worst, at the
+    foot of the block).
+
     Before the run, the ``movable`` particles (``[n]`` bool: fluid near the
-    regions' outlines) are moved to minimise ``sum (ratio_i - 1)^2`` over the
-    ``interior`` particles (``[n]`` bool: fluid whose support lies inside the
-    water), ratio the volume-weighted free-surface ratio
-    (:func:`~isph_jax.physics.free_surface.porous_surface_ratio`), plus a
-    penalty on pairs closer than :data:`CLOSEST_DP` dp, by Adam steps of
-    0.02 dp. Measured on the porous still-water tank at dp = 0.01 m: the
-    smallest ratio of an interior particle is 0.74 as built; after 300
-    iterations every interior ratio lies in [0.978, 1.030] (standard deviation
-    0.0035). The remaining misfit sits beside the block's faces, where the
-    particle count of the two lattices does not match and no smooth move fixes it.
-    Wall particles never move; the neighbour lists are rebuilt every 25 iterations.
+    regions' outlines) are moved by Adam steps of 0.02 dp to minimise, over
+    the ``interior`` particles (``[n]`` bool: fluid whose support lies inside
+    the water),
+
+        sum_i |a_i - e_i|^2 / g^2 + 100 sum_i (ratio_i - 1)^2 + sum_pairs (1 - d / (0.8 dp))_+^2,
+
+    ``a_i`` the pore-pressure acceleration of the initial pressure field
+    (``pressure`` ``[n]``, hydrostatic, moved with the particles) and ``e_i``
+    the renormalised gradient of the same values, exact for a linear field
+    (:func:`~isph_jax.pressure.renormalised_pressure_acceleration`; ``-g`` for
+    still water); boundary neighbours take the dummies' extension ``P_j = P_i +
+    rho_w g . (r_j - r_i)``. ``ratio`` is the
+    volume-weighted free-surface ratio
+    (:func:`~isph_jax.physics.free_surface.porous_surface_ratio`), which the
+    PPE's density term drives to 1 (the weight 100 makes a 1 % misfit cost as
+    much as an imbalance of 0.1 g); the last term keeps pairs at least
+    :data:`CLOSEST_DP` dp apart. The run therefore starts close to the
+    discrete equilibrium of the momentum equation it integrates, and the
+    conservative pore-pressure form can be used at every interior particle.
+    Measured on the porous still-water tank at dp = 0.01 m (300
+    iterations): the energy falls from 3446 to about 100. Wall particles
+    never move; the neighbour lists are rebuilt every 25 iterations.
     """
     import optax
 
     from .. import neighbours
     from ..pairs import pair_geometry
+    from ..pressure import pore_pressure_acceleration, renormalised_pressure_acceleration
     from .free_surface import porous_surface_ratio
 
     movable = jnp.asarray(movable)[:, None]
     interior = jnp.asarray(interior)
     fluid = jnp.asarray(fluid)
+    start = jnp.asarray(position)
+    pressure = jnp.asarray(pressure, start.dtype)
     periodic = None if spec.periodic_length is None else (spec.origin[0], spec.periodic_length)
+    g2 = jnp.sum(params.gravity**2)
 
     def energy(r, idx):
         local = local_medium(medium, r, params, periodic, fluid)
         pairs = pair_geometry(r, idx, params.h, spec.periodic_length)
         ratio = porous_surface_ratio(pairs, params.mass / local.density, local.lattice_sum)
-        # The ratio alone lets two particles merge while the sum around them stays
-        # right: pairs closer than CLOSEST_DP dp are pushed apart.
+        # The initial (hydrostatic) field moves with the particles: P_i + rho_w g . (r_i - r0_i);
+        # a boundary neighbour takes the extension the step gives a dummy, P_i + rho_w g . (r_j - r_i).
+        p = pressure + params.density * jnp.sum((r - start) * params.gravity, axis=-1)
+        offset = -params.density * jnp.sum(pairs.dx * params.gravity, axis=-1)
+        args = (pairs, p, local.density, params.mass)
+        a = pore_pressure_acceleration(*args, params.density, ~fluid, offset) / local.gradient_factor[:, None]
+        exact, ok = renormalised_pressure_acceleration(*args, ~fluid, offset, params.density)
+        imbalance = jnp.where(ok, jnp.sum((a - exact) ** 2, axis=-1), 0.0) / g2
         other = (idx < r.shape[0]) & (idx != jnp.arange(r.shape[0])[:, None])
         d2 = jnp.where(other, pairs.r2, 1.0)
         close = jnp.clip(1.0 - jnp.sqrt(d2) / (CLOSEST_DP * params.dp), 0.0, None)
-        return jnp.sum(jnp.where(interior, (ratio - 1.0) ** 2, 0.0)) + jnp.sum(jnp.where(other, close**2, 0.0))
+        misfit = jnp.where(interior, imbalance + 100.0 * (ratio - 1.0) ** 2, 0.0)
+        return jnp.sum(misfit) + jnp.sum(jnp.where(other, close**2, 0.0))
 
     opt = optax.adam(0.02 * params.dp)
 
@@ -216,7 +250,7 @@ def relax_interfaces(
             updates[spec] = jax.jit(lambda x: neighbours.update(x, spec))
         return updates[spec](r)
 
-    r = jnp.asarray(position)
+    r = start
     state = opt.init(r)
     for it in range(iterations):
         if it % 25 == 0:
@@ -226,13 +260,6 @@ def relax_interfaces(
                 idx, overflow, _ = listed(r, spec)
         r, state = iterate(r, state, idx)
     return r
-
-
-def straddles_surface(local_porosity, idx, tol: float = 1e-3) -> jnp.ndarray:
-    """``[n]`` bool: particles with a neighbour whose porosity differs from their own by more than ``tol``."""
-    valid = idx < local_porosity.shape[0]
-    differs = jnp.abs(gather(local_porosity, idx) - local_porosity[:, None]) > tol
-    return jnp.any(valid & differs, axis=1)
 
 
 # ---------------------------------------------------------------------------
