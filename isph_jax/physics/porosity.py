@@ -199,8 +199,12 @@ def relax_interfaces(
     discrete equilibrium of the momentum equation it integrates, and the
     conservative pore-pressure form can be used at every interior particle.
     Measured on the porous still-water tank at dp = 0.01 m (300
-    iterations): the energy falls from 3446 to about 100. Wall particles
-    never move; the neighbour lists are rebuilt every 25 iterations.
+    iterations), over the fluid deeper than 3h: the RMS imbalance falls from
+    20.7 to 1.9 m/s^2 (largest 120 -> 11), while the ratio spreads more than
+    when it alone is minimised ([0.90, 1.00] against [0.979, 1.030]) and the
+    closest pair comes to 0.47 dp; a ten times larger ratio weight (with a
+    hundred times larger pair weight) gave the same motion over 0.6 s. Wall
+    particles never move; the neighbour lists are rebuilt every 25 iterations.
     """
     import optax
 
