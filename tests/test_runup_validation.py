@@ -27,8 +27,9 @@ CASES = [
         marks=pytest.mark.xfail(
             strict=True,
             reason=UNDER_RESOLVED.format(
-                "+16.2 % (R/h0 0.273 against 0.235); an earlier build measured +6.9 %: this runup is about six "
-                "spacings high and moves that much with rounding-level differences of the run"
+                "+16.2 % (R/h0 0.273 against 0.235); the build of 2026-12-12 measured +6.9 %. This runup is "
+                "about six spacings high; a rounding-level change of a run has been seen to move R by 6 % "
+                "(README, Known limitations); which change since then moved it was not traced"
             ),
         ),
     ),
