@@ -40,7 +40,7 @@ SHORT_FLUME = {
 # The same flume with the wave started from its profile, crest 0.3 m before the toe, so that it
 # runs up the porous face within 0.4 s (685 particles). A paddle wave needs over a second to form
 # (its crest leaves the paddle at mid-stroke): within the 0.3 s of SHORT_FLUME the water on the
-# beach is still at rest and the runup does not depend on the permeability.
+# beach hardly moves and the runup barely depends on the permeability (dR / d ln Kp = 1.1 mm).
 PROFILE_FLUME = {
     **SHORT_FLUME,
     "wave.generation": "profile",
@@ -95,10 +95,11 @@ def test_run_is_a_clean_runup(flume):
 def test_forward_mode_matches_finite_differences(flume, validation):
     """d(R, R_smooth, KE) / d(ln Kp, H/h0) from jacfwd vs central differences at two step sizes."""
     run, _, f, x0, _, jac = flume
-    steps = ((1e-6, 1e-5), (1e-6, 1e-5))
-    fd = [(_central(f, x0, k, small), _central(f, x0, k, large)) for k, (small, large) in enumerate(steps)]
-    scales = [np.abs(jac[:, k]).max() for k in range(len(steps))]
-    worst = max(float(np.max(np.abs(jac[:, k] - fd[k][0]))) / scales[k] for k in range(len(steps)))
+    small, large = 1e-6, 1e-5
+    columns = range(len(x0))
+    fd = [(_central(f, x0, k, small), _central(f, x0, k, large)) for k in columns]
+    scales = [np.abs(jac[:, k]).max() for k in columns]
+    worst = max(float(np.max(np.abs(jac[:, k] - fd[k][0]))) / scales[k] for k in columns)
     validation(
         "diff-jvp-vs-fd",
         "derivatives through whole runs: jacfwd of R, smooth R, KE in ln Kp and H/h0",
@@ -106,7 +107,7 @@ def test_forward_mode_matches_finite_differences(flume, validation):
         "central differences of whole runs at two step sizes (PPE tol 1e-12)",
         f"{run.n_steps} steps, {run.particles.kind.shape[0]} particles: largest difference {worst:.1e} of the "
         f"column's scale; dR/dlnKp = {jac[0, 0]:.6g} m (FD {fd[0][0][0]:.6g})",
-        all(np.allclose(jac[:, k], fd[k][0], rtol=RTOL, atol=RTOL * scales[k]) for k in range(len(steps))),
+        all(np.allclose(jac[:, k], fd[k][0], rtol=RTOL, atol=RTOL * scales[k]) for k in columns),
         f"{RTOL:g}",
         run.scene.numerics.dp,
     )

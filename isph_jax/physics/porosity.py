@@ -175,8 +175,8 @@ def relax_interfaces(
     (:func:`~isph_jax.pressure.pore_pressure_acceleration`) does not balance
     gravity there: its term ``P_i sum_j V_j grad W_ij`` is large wherever the
     arrangement does not match the apparent volumes (measured on the porous
-    still-water tank at dp = 0.01 m: 33 m/s^2 RMS, 120 m/s^2 at worst, at the
-    foot of the block).
+    still-water tank at dp = 0.01 m: 20.7 m/s^2 RMS over the fluid deeper than
+    3h, 120 m/s^2 at worst, at the foot of the block).
 
     Before the run, the ``movable`` particles (``[n]`` bool: fluid near the
     regions' outlines) are moved by Adam steps of 0.02 dp to minimise, over
