@@ -11,16 +11,22 @@ flag and calls :func:`allocate` again with more room.
 Algorithm (all on device, no scatter in the SPH sums that use the result):
 
 1. cell of each particle on a grid of cells at least ``cutoff`` wide;
-2. particles sorted by cell id (row-major, x fastest), cell start/end offsets
-   from a histogram;
+2. particles sorted by cell id (row-major, x fastest; one sort of
+   ``cell * n + index`` keys), cell start/end offsets from a histogram;
 3. in sorted order, the three cells ``(ix-1, ix, ix+1)`` of one row are one
-   contiguous range, so the candidates of a particle are three ranges (one per
-   row ``iz-1, iz, iz+1``) of at most ``row_capacity`` particles each; with
-   periodicity in x a row's range is split where it wraps;
-4. candidates within ``cutoff`` are compacted into the first slots of the
-   row (prefix sum and one scatter of int32 indices), the rest padded with the
-   sentinel ``n``.
+   contiguous range, so the candidates of a particle are three windows (one
+   per row ``iz-1, iz, iz+1``) of ``row_capacity`` consecutive sorted
+   particles, read as contiguous slices of the sorted x and z coordinates;
+   with periodicity in x, where a row's range wraps the window holds the part
+   that does not wrap, then the wrapped cell;
+4. the lists are built directly in particle order (nothing is reordered at
+   the end): the candidates within ``cutoff`` are packed into 32-bit masks,
+   slot ``s`` of a row takes the ``(s+1)``-th set bit (popcount binary search,
+   elementwise only, no scatter) and one gather of the sort permutation turns
+   it into a particle index; the slots past the count hold the sentinel ``n``.
 
+Slots keep the candidate order (row ``iz-1`` first, cells by x, particles by
+index inside a cell).
 The list is "full" (each pair appears in both rows) and includes the particle
 itself, so an SPH sum is a reduction over axis 1 of gathered arrays.
 """
@@ -156,6 +162,82 @@ def cell_coordinates(positions: jnp.ndarray, spec: NeighbourSpec):
     return jnp.clip(ix, 0, ncx - 1), jnp.clip(iz, 0, ncz - 1), outside
 
 
+def _sort_by_cell(key: jnp.ndarray, nkeys: int) -> jnp.ndarray:
+    """Stable ``argsort`` of integer ``key`` (values in ``[0, nkeys)``), int32.
+
+    Sorting one array of ``key * n + index`` is a single-operand sort, several
+    times faster on CPU than ``jnp.argsort`` (which sorts key/index pairs).
+    """
+    n = key.shape[0]
+    if nkeys * n < 2**31:
+        dtype = jnp.int32
+    elif jax.config.jax_enable_x64:
+        dtype = jnp.int64
+    else:
+        return jnp.argsort(key).astype(jnp.int32)
+    packed = key.astype(dtype) * n + jnp.arange(n, dtype=dtype)
+    return (jnp.sort(packed) % n).astype(jnp.int32)
+
+
+def _windows(values: jnp.ndarray, start: jnp.ndarray, length: int) -> jnp.ndarray:
+    """``values[start[i] : start[i] + length]`` for each ``i``, ``[len(start), length]``.
+
+    A vmapped dynamic slice lowers to a gather of contiguous slices, which XLA
+    fuses into its consumer; gathering the same elements one index at a time
+    is several times slower on CPU. ``values`` must be padded so that no slice
+    runs off its end (a dynamic slice would silently shift back).
+    """
+    return jax.vmap(lambda s: jax.lax.dynamic_slice_in_dim(values, s, length))(start)
+
+
+def _pack_bits(mask: jnp.ndarray) -> list[jnp.ndarray]:
+    """Bool ``[n, m]`` as ``ceil(m / 32)`` uint32 words ``[n]`` (bit ``b`` of word ``w`` is column ``32 w + b``).
+
+    Written as shifts and ORs of columns rather than a reduction over a reshaped
+    axis: XLA turns this into one elementwise loop, a minor-axis reduction is
+    much slower on CPU.
+    """
+    n, m = mask.shape
+    words = []
+    for w in range(-(-m // 32)):
+        word = jnp.zeros(n, jnp.uint32)
+        for b in range(min(32, m - 32 * w)):
+            word = word | (mask[:, 32 * w + b].astype(jnp.uint32) << b)
+        words.append(word)
+    return words
+
+
+def _select_bits(words: list[jnp.ndarray], slots: int, sentinel: int):
+    """Column of the ``(k+1)``-th set bit of each row, for ``k < slots``, and the number of set bits.
+
+    ``words`` as from :func:`_pack_bits`. Returns ``(columns [n, slots] int32,
+    count [n] int32)``; a slot past the row's count gets ``sentinel``. This is
+    a stream compaction done with elementwise operations only (no scatter: XLA's
+    CPU scatter is serial; no sort): the word holding the bit, then a binary
+    search on the popcount of the word's lower half, quarter, ...
+    """
+    n = words[0].shape[0]
+    k = jnp.arange(slots, dtype=jnp.int32)[None, :]
+    rank = jnp.broadcast_to(k, (n, slots))  # rank of the wanted bit inside `word`
+    word = jnp.zeros((n, slots), jnp.uint32)
+    column = jnp.zeros((n, slots), jnp.int32)
+    count = jnp.zeros((n, 1), jnp.int32)  # set bits in the words before this one
+    for w, bits in enumerate(words):
+        here = jax.lax.population_count(bits).astype(jnp.int32)[:, None]
+        inside = (k >= count) & (k < count + here)
+        word = jnp.where(inside, bits[:, None], word)
+        rank = jnp.where(inside, k - count, rank)
+        column = jnp.where(inside, 32 * w, column)
+        count = count + here
+    for width in (16, 8, 4, 2, 1):
+        low = jax.lax.population_count(word & jnp.uint32((1 << width) - 1)).astype(jnp.int32)
+        up = rank >= low
+        rank = jnp.where(up, rank - low, rank)
+        word = jnp.where(up, word >> width, word)
+        column = jnp.where(up, column + width, column)
+    return jnp.where(k < count, column, sentinel), count[:, 0]
+
+
 def update(positions: jnp.ndarray, spec: NeighbourSpec):
     """Neighbour indices of ``positions`` ``[n, 2]``.
 
@@ -171,53 +253,61 @@ def update(positions: jnp.ndarray, spec: NeighbourSpec):
     n, cap, rcap = spec.n, spec.capacity, spec.row_capacity
     ncx, ncz = spec.shape
     ix, iz, outside = cell_coordinates(positions, spec)
-    cid = iz * ncx + ix
-    order = jnp.argsort(cid).astype(jnp.int32)
-    # Cell offsets over a grid padded by one cell on every side so that
-    # ix +- 1 and iz +- 1 never index outside (padding cells are empty).
+    # Cell ids on a grid padded by one cell on every side so that ix +- 1 and
+    # iz +- 1 never index outside (padding cells are empty).
     pw = ncx + 2
     pcid = (iz + 1) * pw + (ix + 1)
+    order = _sort_by_cell(pcid, pw * (ncz + 2))
     counts = jnp.zeros(pw * (ncz + 2), jnp.int32).at[pcid].add(1)
-    ends = jnp.cumsum(counts)
+    # Offsets into the sorted coordinates, which are padded with rcap entries on
+    # both sides so that every window below stays inside.
+    ends = jnp.cumsum(counts) + rcap
     starts = ends - counts
+    pad = jnp.zeros(rcap, positions.dtype)
+    sorted_x = jnp.concatenate([pad, positions[order, 0], pad])
+    sorted_z = jnp.concatenate([pad, positions[order, 1], pad])
 
-    sorted_pos = positions[order]
-    sorted_pcid = pcid[order]
-    sorted_ix = ix[order]
-    periodic = spec.periodic_length is not None
-    cand, valid, row_overflow = [], [], jnp.array(False)
+    # Rows are in particle order; the candidates of row dz are the window of
+    # rcap sorted particles from `first`; with periodicity, those from `split`
+    # on are the wrapped cell instead, at `second + k`.
+    k = jnp.arange(rcap, dtype=jnp.int32)[None, :]
+    x, z = positions[:, 0:1], positions[:, 1:2]
+    within, windows, row_overflow = [], [], jnp.array(False)
     for dz in (-1, 0, 1):
-        row = sorted_pcid + dz * pw
-        if periodic:
-            # The part of the row that does not wrap, then the wrapped cell (if any).
-            left = jnp.where(sorted_ix == 0, row, row - 1)
-            right = jnp.where(sorted_ix == ncx - 1, row, row + 1)
-            wrap = jnp.where(sorted_ix == 0, row + ncx - 1, row - ncx + 1)
-            has_wrap = (sorted_ix == 0) | (sorted_ix == ncx - 1)
-            ranges = [
-                (starts[left], ends[right]),
-                (starts[wrap], jnp.where(has_wrap, ends[wrap], starts[wrap])),
-            ]
+        row = pcid + dz * pw
+        if spec.periodic_length is None:
+            first, total = starts[row - 1], ends[row + 1] - starts[row - 1]
+            split = second = None
+            cx, cz = _windows(sorted_x, first, rcap), _windows(sorted_z, first, rcap)
         else:
-            ranges = [(starts[row - 1], ends[row + 1])]
-        for lo, hi in ranges:
-            j = lo[:, None] + jnp.arange(rcap, dtype=jnp.int32)[None, :]
-            valid.append(j < hi[:, None])
-            cand.append(jnp.minimum(j, n - 1))
-            row_overflow = row_overflow | jnp.any(hi - lo > rcap)
-    cand = jnp.concatenate(cand, axis=1)  # sorted-order indices
-    valid = jnp.concatenate(valid, axis=1)
-    dx = minimum_image(sorted_pos[:, None, :] - sorted_pos[cand], spec.periodic_length)
-    within = valid & (jnp.sum(dx * dx, axis=-1) < spec.cutoff**2)
+            # The part of the row that does not wrap, then the wrapped cell (if any).
+            left = jnp.where(ix == 0, row, row - 1)
+            right = jnp.where(ix == ncx - 1, row, row + 1)
+            wrap = jnp.where(ix == 0, row + ncx - 1, row - ncx + 1)
+            has_wrap = (ix == 0) | (ix == ncx - 1)
+            first, split = starts[left], ends[right] - starts[left]
+            second = starts[wrap] - split
+            total = split + jnp.where(has_wrap, ends[wrap] - starts[wrap], 0)
+            in_first = k < split[:, None]
+            cx = jnp.where(in_first, _windows(sorted_x, first, rcap), _windows(sorted_x, second, rcap))
+            cz = jnp.where(in_first, _windows(sorted_z, first, rcap), _windows(sorted_z, second, rcap))
+        rx, rz = x - cx, z - cz
+        if spec.periodic_length is not None:
+            rx = rx - spec.periodic_length * jnp.round(rx / spec.periodic_length)
+        within.append((k < total[:, None]) & (rx * rx + rz * rz < spec.cutoff**2))
+        windows.append((first, split, second))
+        row_overflow = row_overflow | jnp.any(total > rcap)
 
-    count = jnp.sum(within, axis=1)
-    slot = jnp.where(within, jnp.cumsum(within, axis=1) - 1, cap)
-    slot = jnp.minimum(slot, cap)
-    flat = (jnp.arange(n, dtype=jnp.int32)[:, None] * (cap + 1) + slot).ravel()
-    original = jnp.where(within, order[cand], n).ravel()
-    table = jnp.full((n * (cap + 1),), n, jnp.int32).at[flat].set(original, mode="promise_in_bounds")
-    table = table.reshape(n, cap + 1)[:, :cap]
-    # Rows are in sorted order; put them back in particle order.
-    inverse = jnp.zeros(n, jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+    # Compact: slot s takes the column of the (s+1)-th candidate within cutoff.
+    within = jnp.concatenate(within, axis=1)  # [n, 3 rcap]
+    column, count = _select_bits(_pack_bits(within), cap, within.shape[1])
+    # Column -> index into the padded sorted arrays -> particle index.
+    window = column // rcap
+    offset = column - window * rcap
+    sorted_index = jnp.zeros_like(column)
+    for w, (first, split, second) in enumerate(windows):
+        start = first[:, None] if split is None else jnp.where(offset < split[:, None], first[:, None], second[:, None])
+        sorted_index = jnp.where(window == w, start + offset, sorted_index)
+    indices = jnp.where(column < within.shape[1], order[jnp.clip(sorted_index - rcap, 0, n - 1)], n)
     overflow = row_overflow | jnp.any(count > cap)
-    return table[inverse], overflow, jnp.any(outside)
+    return indices, overflow, jnp.any(outside)

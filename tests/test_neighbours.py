@@ -81,3 +81,32 @@ def test_particle_outside_domain_is_flagged():
     moved[2] = [0.5, 1.7]
     _, _, outside = update(jnp.asarray(moved), spec)
     assert bool(outside)
+
+
+def test_periodic_positions_outside_the_period_are_wrapped():
+    # The same points shifted by whole periods in x have the same neighbours.
+    rng = np.random.default_rng(4)
+    pos = rng.uniform(0, 1, (1000, 2))
+    cutoff = 0.07
+    spec = allocate(pos, cutoff, ((0, 1), (0, 1)), 1.0)
+    shifted = pos.copy()
+    shifted[:, 0] += rng.integers(-2, 3, len(pos))
+    idx, overflow, outside = update(jnp.asarray(shifted), spec)
+    assert not overflow and not outside
+    assert _lists(idx, len(pos)) == brute_force_neighbours(pos, cutoff, 1.0)
+
+
+def test_bit_selection_is_a_stream_compaction():
+    from isph_jax.neighbours import _pack_bits, _select_bits
+
+    rng = np.random.default_rng(5)
+    mask = rng.uniform(size=(300, 100)) < rng.uniform(0, 1, (300, 1))
+    mask[0], mask[1] = True, False  # full and empty rows
+    slots = 40
+    columns, count = _select_bits(_pack_bits(jnp.asarray(mask)), slots, 100)
+    expected = np.full((300, slots), 100)
+    for i, row in enumerate(mask):
+        hits = np.flatnonzero(row)[:slots]
+        expected[i, : len(hits)] = hits
+    np.testing.assert_array_equal(np.asarray(count), mask.sum(axis=1))
+    np.testing.assert_array_equal(np.asarray(columns), expected)
