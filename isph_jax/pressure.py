@@ -45,10 +45,17 @@ def velocity_divergence(pairs: Pairs, velocity, density, mass) -> jnp.ndarray:
     return -mass / density * jnp.sum(jnp.sum(u_ij * pairs.grad_w, axis=-1), axis=1)
 
 
-def volume_divergence(pairs: Pairs, velocity, volume) -> jnp.ndarray:
-    """``(div u)_i = -sum_j V_j u_ij . grad_i W_ij`` ``[n]`` [1/s] (porous scenes; volume ``[n]`` = m / rho)."""
-    u_ij = velocity[:, None, :] - gather(velocity, pairs.idx)
-    return -jnp.sum(gather(volume, pairs.idx) * jnp.sum(u_ij * pairs.grad_w, axis=-1), axis=1)
+def pore_water_divergence(pairs: Pairs, velocity, volume, porosity) -> jnp.ndarray:
+    """``div(Nw u)_i / Nw_i = -(1/Nw_i) sum_j V_j (Nw_i u_i - Nw_j u_j) . grad_i W_ij`` ``[n]`` [1/s].
+
+    The incompressibility of the pore water with intrinsic velocities u: the Darcy
+    flux ``Nw u`` is what is divergence-free, so water crossing the medium's
+    surface speeds up by 1/Nw instead of being held at the clear-water speed.
+    Where Nw is uniform it is ``-sum_j V_j u_ij . grad_i W_ij``.
+    """
+    flux = porosity[:, None] * velocity
+    f_ij = flux[:, None, :] - gather(flux, pairs.idx)
+    return -jnp.sum(gather(volume, pairs.idx) * jnp.sum(f_ij * pairs.grad_w, axis=-1), axis=1) / porosity
 
 
 def summation_density(pairs: Pairs, mass, lattice_sum) -> jnp.ndarray:
@@ -80,7 +87,7 @@ def ppe_source(divergence, rho_star, rho0, dt, gamma, truncated) -> jnp.ndarray:
     return gamma * divergence / dt + (1.0 - gamma) * deficit / (rho0 * dt**2)
 
 
-def laplacian_coefficients(pairs: Pairs, density, mass, h, water_density=None) -> jnp.ndarray:
+def laplacian_coefficients(pairs: Pairs, density, mass, h, water_density=None, porosity=None) -> jnp.ndarray:
     """``b_ij >= 0`` ``[n, c]`` of the SPH pressure Laplacian (module docstring).
 
     With ``water_density`` (a porous medium) the operator is that of
@@ -88,14 +95,22 @@ def laplacian_coefficients(pairs: Pairs, density, mass, h, water_density=None) -
     W_ij) / (r_ij^2 + eta^2)``, the apparent densities only weighting the
     volumes. It matches the corrector's ``-grad P / rho_w`` (the pore water is
     what the pressure accelerates), is still symmetric, and equals the form
-    above wherever ``rho = rho_w``.
+    above wherever ``rho = rho_w``. With ``porosity`` (Nw_i) as well it is that
+    of ``div(Nw grad P) / rho_w``, each pair weighted by the harmonic mean
+    ``2 Nw_i Nw_j / (Nw_i + Nw_j)`` (Cleary & Monaghan's form for a variable
+    coefficient; symmetric), to go with :func:`pore_water_divergence`.
     """
     rho_j = gather(density, pairs.idx)
     eta2 = (0.1 * h) ** 2
     geometric = pairs.f * pairs.r2 / (pairs.r2 + eta2)
     if water_density is None:
         return -mass * 8.0 / (density[:, None] + rho_j) ** 2 * geometric
-    return -mass * 4.0 / (water_density * (density[:, None] + rho_j)) * geometric
+    coeff = -mass * 4.0 / (water_density * (density[:, None] + rho_j)) * geometric
+    if porosity is None:
+        return coeff
+    # div(Nw grad P) / rho_w: the pair's coefficient takes the harmonic mean of Nw.
+    nw_j = gather(porosity, pairs.idx)
+    return coeff * 2.0 * porosity[:, None] * nw_j / (porosity[:, None] + nw_j)
 
 
 class PressureSolve(NamedTuple):

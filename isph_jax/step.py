@@ -26,13 +26,13 @@ from .pressure import (
     dummy_pressure,
     laplacian_coefficients,
     pore_pressure_acceleration,
+    pore_water_divergence,
     ppe_source,
     pressure_acceleration,
     renormalised_pressure_acceleration,
     solve_pressure,
     summation_density,
     velocity_divergence,
-    volume_divergence,
 )
 from .state import Flag, Params, Particles, State
 
@@ -162,8 +162,14 @@ def pressure_system(
     paddle's); a dummy neighbour on an accelerating body takes the pressure
     extension of that body's frame, ``rho_w (g - a_j) . (r_j - r_i)``.
     With a porous medium the density target is the apparent density
-    ``rho0_i = Nw_i rho_w`` and the Laplacian is that of ``P / rho_w`` (see
-    :func:`~isph_jax.pressure.laplacian_coefficients`).
+    ``rho0_i = Nw_i rho_w``, the divergence is that of the Darcy flux,
+    ``div(Nw u*) / Nw_i`` (:func:`~isph_jax.pressure.pore_water_divergence`:
+    pore water crossing the medium's surface must speed up by 1/Nw), and the
+    operator is the matching ``div(Nw grad P) / rho_w`` (see
+    :func:`~isph_jax.pressure.laplacian_coefficients`), the whole equation
+    multiplied by ``Nw_i`` so that the operator stays symmetric. The hydrostatic
+    field then still balances ``u* = dt g`` where Nw varies along g (a sloping
+    beach face, the bed under a medium): ``div(Nw g) = g . grad Nw`` on both sides.
     """
     fluid, dummy, mass, h = particles.fluid, particles.dummy, params.mass, params.h
     rho = local.density
@@ -178,7 +184,7 @@ def pressure_system(
         volume = mass / rho
         ratio = porous_surface_ratio(pairs, volume, local.lattice_sum)
         rho_star = rho * ratio
-        div = volume_divergence(pairs, u_star, volume)
+        div = pore_water_divergence(pairs, u_star, volume, local.porosity)
     div = div / local.gradient_factor
     # Wall particles are unknowns while they see water; a dry wall particle has P = 0.
     wet = jnp.any(gather(fluid, idx), axis=1)
@@ -193,8 +199,8 @@ def pressure_system(
     else:
         # Dividing the Laplacian by its lattice factor l_i is multiplying the source by l_i,
         # which keeps the operator symmetric where l_i varies from particle to particle.
-        coeff = laplacian_coefficients(pairs, rho, mass, h, params.density)
-        source = source * local.laplacian_factor
+        coeff = laplacian_coefficients(pairs, rho, mass, h, params.density, local.porosity)
+        source = source * local.laplacian_factor * local.porosity
     # A dummy neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
     g_eff = gather(params.gravity - body_accel, idx)
     offset = jnp.where(gather(dummy, idx), params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)

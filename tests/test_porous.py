@@ -254,7 +254,7 @@ def test_porous_still_water_runs_clean(porous_still_water):
     strict=True,
     reason="the pressure sits below hydrostatic by a level that breathes in time: measured after 1 s at "
     "dp = 0.01 m, pressure RMS 3.5 % of rho g h0 inside the block and 4.2 % outside, of which the mean is "
-    "-4.0 % (between -1.5 % and -6.1 % over the frames at 0.1 s intervals); RMS speed 0.027 m/s. The "
+    "-4.0 % (between -1.8 % and -4.5 % over the frames at 0.1 s intervals); RMS speed 0.028 m/s. The "
     "Dirichlet P = 0 at the surface particles' centres, half a row below the water line, accounts for "
     "1.4 % (clear) to 2.1 % (medium) of it",
 )
@@ -282,8 +282,8 @@ def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porou
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the water line falls evenly by 1 % of the depth: measured after 1 s at dp = 0.01 m, at x = 0.08, "
-    "0.3 (in the block), 0.52 m by -2.7, -3.2, -3.2 mm (tolerance dp / 4 = 2.5 mm)",
+    reason="the water line falls by about 1 % of the depth: measured after 1 s at dp = 0.01 m, at x = 0.08, "
+    "0.3 (in the block), 0.52 m by -4.6, -2.7, -2.3 mm (tolerance dp / 4 = 2.5 mm)",
 )
 def test_porous_still_water_level_does_not_drift(porous_still_water):
     """The water line read by gauges (porosity-aware fill) inside and outside the block stays within dp / 4."""
@@ -399,3 +399,39 @@ def test_interior_drag_is_zero_outside_the_face_full_inside_and_continuous_acros
     slope = np.asarray(jax.vmap(jax.grad(interior_weight))(s))
     assert np.all(w[s <= 0.5] == 0.0) and w[-1] == 1.0 and np.all(np.diff(w) >= 0.0)
     assert abs(slope[50]) < 1e-12 and abs(slope[-1]) < 1e-12  # C1 at both ends of the ramp
+
+
+def test_pore_water_divergence_is_zero_for_a_uniform_darcy_flux_across_the_face(tank):
+    """The PPE's divergence is that of the Darcy flux Nw u (pore-water continuity).
+
+    Water crossing the block's face with a uniform Darcy flux q has the intrinsic
+    velocity u = q / Nw_i, twice as fast inside (Nw = 0.49) as outside: it is
+    incompressible, and the discrete div(Nw u) / Nw vanishes exactly for it (each
+    pair's flux difference is zero). The divergence of u itself, what a projection
+    without the Nw weighting drives to zero, is of order q / h through the 2h layer.
+    """
+    from isph_jax.pairs import gather
+    from isph_jax.pressure import pore_water_divergence
+
+    sim = tank
+    r, fluid = sim.state.position, sim.particles.fluid
+    idx, overflow, _ = neighbours.update(r, sim.config.neighbours)
+    assert not bool(overflow)
+    pairs = pair_geometry(r, idx, sim.params.h, None)
+    local = po.local_medium(sim.particles.medium, r, sim.params, None, fluid)
+    q = 0.1  # Darcy flux [m/s], horizontal
+    u = jnp.where(fluid[:, None], jnp.stack([q / local.porosity, jnp.zeros_like(local.porosity)], axis=1), 0.0)
+    volume = sim.params.mass / local.density
+    pore = np.asarray(pore_water_divergence(pairs, u, volume, local.porosity))
+    u_ij = u[:, None, :] - gather(u, idx)
+    intrinsic = np.asarray(-jnp.sum(gather(volume, idx) * jnp.sum(u_ij * pairs.grad_w, axis=-1), axis=1))
+    # Rows whose support holds fluid only (walls have u = 0) and reaches across the face layer.
+    only_fluid = np.asarray(jnp.all(gather(fluid, idx) | (idx == len(fluid)), axis=1)) & np.asarray(fluid)
+    nw = np.asarray(local.porosity)
+    crossing = only_fluid & (nw < 0.98) & (nw > NW + 0.02)
+    h = float(sim.params.h)
+    assert crossing.sum() > 20
+    assert np.max(np.abs(pore[crossing])) < 1e-12 * q / h
+    # 1/Nw rises from 1 to 2.04 over the 5-95 % width of 1.8 h, a mean slope of 0.58 q / h
+    # (measured RMS over these rows 0.40 q / h).
+    assert np.sqrt(np.mean(intrinsic[crossing] ** 2)) > 0.2 * q / h

@@ -33,29 +33,31 @@ def test_porous_dam_break_free_surface_against_liu_1999(tmp_path, validation):
             f"t = {t:.1f} s: RMS {r['rms_m']:.4f} m ({r['rms_over_column']:.3f} of the column), max {r['max_m']:.4f} m"
         )
     # What the experiment shows and the model must too: the reservoir drains through
-    # the dam (its level falls at every measured time) and the water that passed
-    # raises the downstream layer above its initial 0.022 m.
+    # the dam (its level falls from one measured time to the next, to within dp / 4,
+    # what a surface read from the kernel fill resolves, as in the still-water level
+    # test) and the water that passed raises the downstream layer above its initial 0.022 m.
     times = sorted(t for t in rows if 0.4 <= t <= 2.0)
-    upstream = [
-        np.mean([y for x, y in zip(rows[t]["x"], rows[t]["simulated"], strict=True) if x < 0.25]) for t in times
-    ]
-    assert np.all(np.diff(upstream) < 0), upstream
+    upstream = np.array(
+        [np.mean([y for x, y in zip(rows[t]["x"], rows[t]["simulated"], strict=True) if x < 0.25]) for t in times]
+    )
+    largest_rise = float(np.max(np.diff(upstream)))
+    drains = largest_rise < scene.numerics.dp / 4 and upstream[-1] < upstream[0]
     downstream = [y for x, y in zip(rows[2.0]["x"], rows[2.0]["simulated"], strict=True) if x > 0.65]
     rise = np.mean(downstream) - scene.geometry.downstream_depth
-    drains = bool(np.all(np.diff(upstream) < 0))
     validation(
         "porous-dam-break",
         f"porous dam break, t = {min(rows):g} .. {max(rows):g} s ({scene.porous.drag_weight} drag)",
         "",
         "Liu et al. 1999, measured surfaces",
         "RMS " + ", ".join(f"{100 * rows[t]['rms_m']:.1f}" for t in sorted(rows)) + " cm; the reservoir level "
-        f"{'falls' if drains else 'does not fall'} at every time 0.4 .. 2.0 s; downstream layer +{1e3 * rise:.1f} mm "
-        "at 2 s",
+        f"falls by {1e3 * (upstream[0] - upstream[-1]):.1f} mm from 0.4 to 2.0 s, its largest rise between "
+        f"measured times {1e3 * largest_rise:+.1f} mm; downstream layer +{1e3 * rise:.1f} mm at 2 s",
         drains and rise > 0.002,
-        "drains; layer rises > 2 mm",
+        "drains (rises < dp / 4); layer rises > 2 mm",
         scene.numerics.dp,
     )
-    assert np.mean(downstream) > scene.geometry.downstream_depth + 0.002
+    assert drains, upstream
+    assert rise > 0.002
 
 
 @pytest.mark.parametrize("permeability", [1.21e-10, 1.21e-4])

@@ -48,16 +48,17 @@ sites; there ``w >= 0.995``, so the terminal velocity of a uniform medium is
 unchanged to 0.5 %. The weight only scales ``alpha`` and ``beta`` (both stay
 >= 0), so the implicit update keeps its unconditional stability.
 
-Measured (steep beach, H/h0 = 0.25, dp = 0.03 m, profile start, 1.2 s; solid
-slope R/h0 = 0.299): ``"interior"`` lets the tongue run (0 drag on it, against
-a median 435 1/s with ``"indicator"`` at Kp = 1.21e-10), but overshoots the
-solid runup with no trend in Kp: R/h0 = 0.412, 0.446, 0.420 at Kp = 1.21e-10,
-3.02e-7, 1.21e-4 (``"indicator"``: 0.168 at 1.21e-10). Water slides on the
-drag-free top 0.3 dp of the medium, lower than on a solid face and without its
-wall, and freezes where it sinks below s = 1/2. It also leaves the porous
-still-water tank less still (pressure RMS 6.7 % inside / 8.6 % outside the
-block after 1 s, against 4.3 % / 4.6 % with ``"indicator"``), so it is not the
-default.
+Measured with the conservative pore-pressure form at every interior particle
+(steep permeable beach, H/h0 = 0.163, dp = 0.03 m, profile start near the toe,
+1.4 s; the solid slope gives R/h0 = 0.299 at the same setting), R/h0 at
+Kp = 1.21e-10 / 3.02e-7 / 1.21e-4 m^2: ``"interior"`` 0.337 / 0.255 / 0.196
+(R/Rs 1.13 / 0.85 / 0.66, falling with Kp as in the study); ``"indicator"``
+0.151 / 0.206 / 0.195 (the tongue braked, most on the least permeable beach);
+``"local"`` -0.034 at 1.21e-10. With the pore-water continuity in the PPE
+(:func:`~isph_jax.pressure.pore_water_divergence`) and full paddle runs at
+dp = 0.02 m, ``"interior"`` gives R/Rs = 1.05, 1.00, 0.96, 0.99, 0.86, 0.80 at
+Kp = 1.21e-10, 1.21e-9, 3.02e-7, 1.21e-6, 3.02e-5, 1.21e-4. It is the default:
+the only weighting that leaves water outside the medium free of the pore friction.
 """
 
 from __future__ import annotations

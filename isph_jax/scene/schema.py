@@ -1012,7 +1012,7 @@ def _porous_fields(permeability: float, grain_diameter: float = 0.0, flume: bool
         Field(
             "drag_weight",
             "choice",
-            "indicator",
+            "interior",
             "where the Ergun drag acts: local = with the local Nw_i wherever Nw_i < 1; "
             "indicator = also scaled by s = (1 - Nw_i)/(1 - Nw), fading through the surface layer; "
             "interior = only where the particle centre is in the medium (s > 1/2), smoothstep to full at s = 1",
