@@ -15,7 +15,11 @@ Run::
 
 Writes ``benchmarks/results/permeability_sweep.json`` and ``.csv`` after every
 point (``--resume`` skips points already there) and ``.png`` (runup vs Kp on
-log axes, the solid runup as a dashed line) when matplotlib is installed.
+log axes, the solid runup as a dashed line) when matplotlib is installed. With
+three or more points in a series it fits the permeable law
+``R = k1 Rs (Kp / h0^2)^k2`` (least squares on ``ln(R / Rs)``,
+:func:`isph_jax.calibrate.closed_form_fit`) and writes
+``benchmarks/results/permeability_law_fit.json``.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import numpy as np
 
 import isph_jax
 from isph_jax import SimulationError
+from isph_jax.calibrate import closed_form_fit
 from isph_jax.scene.schema import STUDY_PERMEABILITIES
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -92,12 +97,22 @@ def _plot(points: list[dict]) -> None:
     except ImportError:
         return
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for k, series in enumerate(sorted({p["series"] for p in points if p["series"] != "solid"})):
+    curves = sorted({(p["series"], p.get("drag_weight", "local")) for p in points if p["series"] != "solid"})
+    for k, (series, weight) in enumerate(curves):
         pts = sorted(
-            (p for p in points if p["series"] == series and p["runup_over_h0"]), key=lambda p: p["permeability"]
+            (
+                p
+                for p in points
+                if p["series"] == series and p.get("drag_weight", "local") == weight and p["runup_over_h0"]
+            ),
+            key=lambda p: p["permeability"],
         )
         ax.semilogx(
-            [p["permeability"] for p in pts], [p["runup_over_h0"] for p in pts], "o-", color=f"C{k}", label=series
+            [p["permeability"] for p in pts],
+            [p["runup_over_h0"] for p in pts],
+            "o-",
+            color=f"C{k}",
+            label=f"{series} ({weight} drag)",
         )
     for p in points:
         if p["series"] == "solid" and p["runup_over_h0"]:
@@ -121,6 +136,25 @@ def monotone(points: list[dict], series: str, weight: str) -> bool | None:
     return None if len(r) < 2 else bool(np.all(np.diff(r) <= 0))
 
 
+def law_fit(points: list[dict], series: str, weight: str, h0: float) -> dict | None:
+    """``R = k1 Rs (Kp / h0^2)^k2`` fitted (least squares in log) to ``series``; None below three points."""
+    pts = [
+        p
+        for p in points
+        if p["series"] == series
+        and p.get("drag_weight", "local") == weight
+        and p["runup_ratio"]
+        and p["status"] == "ok"
+    ]
+    if len(pts) < 3:
+        return None
+    kp = np.array([p["permeability"] for p in pts])
+    ratio = np.array([p["runup_ratio"] for p in pts])
+    # R / Rs is what the sweep measured; with Rs = 1 the fit is the same least squares on ln(R / Rs).
+    fit = closed_form_fit(kp, ratio, 1.0, h0)
+    return {"series": series, "drag_weight": weight, "dp": pts[0]["dp"], **fit.as_dict()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dp", type=float, default=0.02)
@@ -133,7 +167,8 @@ def main(argv=None) -> int:
     path = RESULTS / "permeability_sweep.json"
     points = json.loads(path.read_text()) if args.resume and path.exists() else []
 
-    weight = isph_jax.load_scene("steep-porous-beach").porous.drag_weight
+    beach = isph_jax.load_scene("steep-porous-beach")
+    weight, h0 = beach.porous.drag_weight, beach.geometry.still_depth
 
     def done(series_name, kp):
         return any(
@@ -167,11 +202,22 @@ def main(argv=None) -> int:
                 f"{p['wall_s'] or 0:.0f} s  {p['status'][:60]}",
                 flush=True,
             )
+    fits = []
     for kind, value in series:
         name = f"{kind}:{value:g}"
         print(
             f"{name} (drag_weight = {weight}): runup monotone (non-increasing) in Kp: {monotone(points, name, weight)}"
         )
+        fit = law_fit(points, name, weight, h0)
+        if fit is not None:
+            fits.append(fit)
+            print(
+                f"{name}: R = k1 Rs (Kp/h0^2)^k2 with k1 = {fit['k1']:.3f} +- {fit['k1_se']:.3f}, "
+                f"k2 = {fit['k2']:.4f} +- {fit['k2_se']:.4f} ({fit['n']} points, "
+                f"RMS log residual {fit['rms_log_residual']:.3f})"
+            )
+    if fits:
+        (RESULTS / "permeability_law_fit.json").write_text(json.dumps(fits, indent=1))
     _plot(points)
     return 0
 
