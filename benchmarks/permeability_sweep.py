@@ -88,6 +88,16 @@ def _save(points: list[dict]) -> None:
         w.writerows(points)
 
 
+def series_points(points: list[dict], series: str, weight: str, field: str = "runup_over_h0") -> list[dict]:
+    """The finished points of ``series`` with drag weighting ``weight`` that have ``field``, by rising Kp."""
+    pts = [
+        p
+        for p in points
+        if p["series"] == series and p.get("drag_weight", "local") == weight and p[field] and p["status"] == "ok"
+    ]
+    return sorted(pts, key=lambda p: p["permeability"])
+
+
 def _plot(points: list[dict]) -> None:
     try:
         import matplotlib
@@ -99,14 +109,7 @@ def _plot(points: list[dict]) -> None:
     fig, ax = plt.subplots(figsize=(7, 4.5))
     curves = sorted({(p["series"], p.get("drag_weight", "local")) for p in points if p["series"] != "solid"})
     for k, (series, weight) in enumerate(curves):
-        pts = sorted(
-            (
-                p
-                for p in points
-                if p["series"] == series and p.get("drag_weight", "local") == weight and p["runup_over_h0"]
-            ),
-            key=lambda p: p["permeability"],
-        )
+        pts = series_points(points, series, weight)
         ax.semilogx(
             [p["permeability"] for p in pts],
             [p["runup_over_h0"] for p in pts],
@@ -128,24 +131,13 @@ def _plot(points: list[dict]) -> None:
 
 def monotone(points: list[dict], series: str, weight: str) -> bool | None:
     """Whether R/h0 of ``series`` (drag weighting ``weight``) falls (weakly) as Kp grows; None below two points."""
-    pts = sorted(
-        (p for p in points if p["series"] == series and p.get("drag_weight", "local") == weight and p["runup_over_h0"]),
-        key=lambda p: p["permeability"],
-    )
-    r = np.array([p["runup_over_h0"] for p in pts])
+    r = np.array([p["runup_over_h0"] for p in series_points(points, series, weight)])
     return None if len(r) < 2 else bool(np.all(np.diff(r) <= 0))
 
 
 def law_fit(points: list[dict], series: str, weight: str, h0: float) -> dict | None:
     """``R = k1 Rs (Kp / h0^2)^k2`` fitted (least squares in log) to ``series``; None below three points."""
-    pts = [
-        p
-        for p in points
-        if p["series"] == series
-        and p.get("drag_weight", "local") == weight
-        and p["runup_ratio"]
-        and p["status"] == "ok"
-    ]
+    pts = series_points(points, series, weight, "runup_ratio")
     if len(pts) < 3:
         return None
     kp = np.array([p["permeability"] for p in pts])

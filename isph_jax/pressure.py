@@ -90,27 +90,24 @@ def ppe_source(divergence, rho_star, rho0, dt, gamma, truncated) -> jnp.ndarray:
 def laplacian_coefficients(pairs: Pairs, density, mass, h, water_density=None, porosity=None) -> jnp.ndarray:
     """``b_ij >= 0`` ``[n, c]`` of the SPH pressure Laplacian (module docstring).
 
-    With ``water_density`` (a porous medium) the operator is that of
-    ``lap(P) / rho_w``: ``b_ij = -m_j 4 / (rho_w (rho_i + rho_j)) (r_ij . grad_i
-    W_ij) / (r_ij^2 + eta^2)``, the apparent densities only weighting the
-    volumes. It matches the corrector's ``-grad P / rho_w`` (the pore water is
-    what the pressure accelerates), is still symmetric, and equals the form
-    above wherever ``rho = rho_w``. With ``porosity`` (Nw_i) as well it is that
-    of ``div(Nw grad P) / rho_w``, each pair weighted by the harmonic mean
-    ``2 Nw_i Nw_j / (Nw_i + Nw_j)`` (Cleary & Monaghan's form for a variable
-    coefficient; symmetric), to go with :func:`pore_water_divergence`.
+    With ``water_density`` and ``porosity`` (Nw_i; a porous medium, both given)
+    the operator is that of ``div(Nw grad P) / rho_w``: ``b_ij = -m_j 4 /
+    (rho_w (rho_i + rho_j)) H_ij (r_ij . grad_i W_ij) / (r_ij^2 + eta^2)``, the
+    apparent densities only weighting the volumes and ``H_ij = 2 Nw_i Nw_j /
+    (Nw_i + Nw_j)`` the harmonic mean of Nw (Cleary & Monaghan's form for a
+    variable coefficient). It matches the corrector's ``-grad P / rho_w`` (the
+    pore water is what the pressure accelerates) and :func:`pore_water_divergence`,
+    is still symmetric, and equals the form above wherever ``rho = rho_w``.
     """
     rho_j = gather(density, pairs.idx)
     eta2 = (0.1 * h) ** 2
     geometric = pairs.f * pairs.r2 / (pairs.r2 + eta2)
     if water_density is None:
         return -mass * 8.0 / (density[:, None] + rho_j) ** 2 * geometric
-    coeff = -mass * 4.0 / (water_density * (density[:, None] + rho_j)) * geometric
-    if porosity is None:
-        return coeff
     # div(Nw grad P) / rho_w: the pair's coefficient takes the harmonic mean of Nw.
     nw_j = gather(porosity, pairs.idx)
-    return coeff * 2.0 * porosity[:, None] * nw_j / (porosity[:, None] + nw_j)
+    harmonic = 2.0 * porosity[:, None] * nw_j / (porosity[:, None] + nw_j)
+    return -mass * 4.0 / (water_density * (density[:, None] + rho_j)) * harmonic * geometric
 
 
 class PressureSolve(NamedTuple):
