@@ -158,19 +158,23 @@ def medium_of(scene: Scene, layout: Layout, dtype=jnp.float64) -> Medium | None:
     return Medium(a(origin), a(spacing), a(fill), *(a(t) for t in tables))
 
 
-def relaxed(scene: Scene, layout: Layout, medium: Medium) -> Layout:
-    """``layout`` with the gaps at porous interfaces filled and relaxed (float64), pressures kept hydrostatic.
+def relaxed(scene: Scene, layout: Layout, medium: Medium | None) -> Layout:
+    """``layout`` with its lattice seams relaxed (float64), pressures kept hydrostatic.
 
-    :func:`~isph_jax.physics.porosity.interface_gaps` gives where water is
-    missing beside the medium's surface (a periodic scene, whose medium fills
-    the period, has none to fill); the new particles take the hydrostatic
-    pressure of their nearest fluid neighbour's water column. Then
-    :func:`~isph_jax.physics.porosity.relax_interfaces` moves the particles
-    near the interfaces.
+    The seams are where two lattices meet: clear water and a porous medium
+    (``medium`` given), and the lattice turned along a solid slope and the
+    scene lattice (see :func:`isph_jax.scene.build.container`). At porous
+    interfaces :func:`~isph_jax.physics.porosity.interface_gaps` first gives
+    where water is missing beside the medium's surface (a periodic scene,
+    whose medium fills the period, has none to fill); the new particles take
+    the hydrostatic pressure of their nearest fluid neighbour's water column.
+    Then :func:`~isph_jax.physics.porosity.relax_interfaces` moves the
+    particles of :attr:`Layout.relax`, with the :attr:`Layout.lid` (if any)
+    as fixed water above the surface.
     """
     params = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), params_from_scene(scene))
     rho, g = scene.physics.density, np.asarray(scene.physics.gravity)
-    if layout.periodic_length is None:
+    if medium is not None and layout.periodic_length is None:
         fluid = layout.kind == 0
         spacing = max(scene.numerics.dp, layout.porous.spacing)
         gaps = porosity.interface_gaps(layout.position, fluid, layout.relax[0], medium, params, spacing)
@@ -180,12 +184,22 @@ def relaxed(scene: Scene, layout: Layout, medium: Medium) -> Layout:
             column = layout.pressure[nearest] + rho * (gaps - layout.position[nearest]) @ g
             layout = layout.with_fluid(gaps, np.maximum(column, 0.0))
     h = smoothing_length(scene)
-    spec = neighbours.allocate(layout.position, SUPPORT * h, layout.bounds, layout.periodic_length)
     movable, interior = layout.relax
     fluid = layout.kind == 0
-    moved = np.asarray(
-        porosity.relax_interfaces(layout.position, movable, interior, medium, params, spec, fluid, layout.pressure)
-    )
+    position, pressure = layout.position, layout.pressure
+    if layout.lid is not None:
+        # The lid takes part as fixed water above the surface, then goes.
+        lid, lid_p = layout.lid
+        none = np.zeros(len(lid), bool)
+        position, pressure = np.concatenate([position, lid]), np.concatenate([pressure, lid_p])
+        movable, interior, fluid = (
+            np.concatenate([a, b]) for a, b in [(movable, none), (interior, none), (fluid, ~none)]
+        )
+    spec = neighbours.allocate(position, SUPPORT * h, layout.bounds, layout.periodic_length)
+    moved = np.asarray(porosity.relax_interfaces(position, movable, interior, medium, params, spec, fluid, pressure))[
+        : len(layout.kind)
+    ]
+    fluid = layout.kind == 0
     shift = moved - layout.position
     pressure = np.maximum(layout.pressure + rho * shift @ g, 0.0)
     surface = np.where(fluid[:, None], moved, layout.surface)
@@ -199,7 +213,7 @@ def prepare(scene: Scene) -> Simulation:
     h = smoothing_length(scene)
     cap = scene.numerics.neighbour_capacity or None
     medium = medium_of(scene, layout)
-    if medium is not None and layout.relax is not None:
+    if layout.relax is not None:
         layout = relaxed(scene, layout, medium)
     spec = neighbours.allocate(layout.position, SUPPORT * h, layout.bounds, layout.periodic_length, capacity=cap)
     if medium is not None:

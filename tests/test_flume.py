@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from isph_jax import wavemaker
+import isph_jax as isph
+from isph_jax import simulate, wavemaker
 from isph_jax.kernels import lattice_kernel_sum, wendland_c2
 from isph_jax.scene import SceneError, load_scene
 from isph_jax.scene.build import build_layout, lattice_spacing
@@ -57,17 +60,40 @@ def test_gauges_from_the_command_line():
     assert "expected a list of finite numbers" in _error("steep-solid", gauges="a,b")
 
 
+@pytest.mark.parametrize("name", ["steep-solid", "mild-solid"])
+def test_slope_boundary_is_smooth_and_lies_in_rows_parallel_to_it(name):
+    """Along a slope the boundary particles lie in rows parallel to it at (k + 1/2) az below it (not the
+    staircase that the scene lattice cut by the slope would give), and nothing solid lies above it."""
+    lay = build_layout(load_scene(name, dp=0.02))
+    beach = lay.beach
+    az = lay.built["still_depth"] / round(lay.built["still_depth"] / lattice_spacing(0.02, "hexagonal")[1])
+    x = lay.position[:, 0]
+    over = (x > beach.toe_x + 0.1) & (x < beach.end_x - 0.1)
+    depth = -beach.distance(lay.position[(lay.kind != Kind.FLUID) & over]) / az
+    # Every boundary particle on one of the rows k = 0 .. 3 (distance (k + 1/2) az), to rounding.
+    np.testing.assert_allclose(depth, np.round(depth - 0.5) + 0.5, atol=1e-9)
+    assert depth.min() > 0.0 and depth.max() < 4.0
+    # The wall particles (first layer) are exactly the first row: a plane wall, no risers.
+    wall = -beach.distance(lay.position[(lay.kind == Kind.WALL) & over]) / az
+    np.testing.assert_allclose(wall, 0.5, atol=1e-9)
+    # Along the slope the first row is evenly filled: consecutive wall particles ax apart.
+    ax = 0.02**2 / az
+    along = np.sort(lay.position[(lay.kind == Kind.WALL) & over] @ np.array([beach.slope_cot, 1.0]))
+    gaps = np.diff(along) / np.hypot(beach.slope_cot, 1.0)
+    np.testing.assert_allclose(gaps, ax, rtol=1e-9)
+
+
 @pytest.mark.parametrize("generation", ["paddle", "profile"])
-def test_slope_lattice_has_no_gaps_or_overlaps(generation):
-    """Fluid and boundary particles continue one lattice along the slope: no two closer than the
-    lattice spacing, and every fluid particle has a full kernel support (partition of unity)."""
+def test_water_beside_the_slope_has_full_supports_and_no_overlaps(generation):
+    """Where the lattice turned along the slope meets the scene lattice the initial relaxation
+    evens the particles out: every fluid particle away from the free surface sees the kernel sum
+    of a full lattice (partition of unity), and no two particles start closer than 0.75 dp."""
     scene = load_scene("steep-solid", dp=0.02, generation=generation)
-    lay = build_layout(scene)
+    lay = prepare(scene).layout
     dp, h = 0.02, 0.024
-    ax = lattice_spacing(dp, "hexagonal")[0]
     d, _ = cKDTree(lay.position).query(lay.position, k=2)
-    # The rows are stretched by the depth fit (fitted_spacing): nearest neighbours within 2 % of ax.
-    assert d[:, 1].min() > 0.97 * ax
+    # Measured 0.84 dp (0.52 dp as built): the relaxation pushes apart pairs closer than 0.8 dp (CLOSEST_DP).
+    assert d[:, 1].min() > 0.75 * dp
     fluid = lay.position[lay.kind == Kind.FLUID]
     # Fluid particles away from the free surface (2h below the still-water line).
     deep = fluid[fluid[:, 1] < 0.21 - 2 * h - 0.05]
@@ -78,12 +104,68 @@ def test_slope_lattice_has_no_gaps_or_overlaps(generation):
             for p, j in zip(deep, pairs, strict=True)
         ]
     )
+    # Within 2 % of the lattice value (measured within 1.2 %; as built, before relaxing, 16 % too high at
+    # the seam). The scene lattice's rows are stretched by the depth fit (fitted_spacing) by up to 3 %.
     np.testing.assert_allclose(sums / lattice_kernel_sum(1 / 1.2), 1.0, atol=0.02)
-    # Boundary particles along the slope are within 2h + dp below it, none above.
-    beach = lay.beach
-    slope_b = lay.position[(lay.kind != Kind.FLUID) & (lay.position[:, 0] > beach.toe_x + 0.1)]
-    dist = beach.distance(slope_b)
-    assert dist.max() < 0 and dist.min() > -(2 * h + dp) - 1e-12
+
+
+def _slab_on_the_slope(layout, dp):
+    """Only the water within 2.6 dp of the 1:20 slope between x = 6.6 and 7.6 m (and every boundary particle)."""
+    x = layout.position[:, 0]
+    fluid = layout.kind == Kind.FLUID
+    slab = fluid & (layout.beach.distance(layout.position) < 2.6 * dp) & (x > 6.6) & (x < 7.6)
+    idx = np.flatnonzero(~fluid | slab)
+    new = np.full(len(x), -1)
+    new[idx] = np.arange(len(idx))
+    return dataclasses.replace(
+        layout,
+        position=layout.position[idx],
+        velocity=layout.velocity[idx],
+        pressure=np.zeros(len(idx)),
+        kind=layout.kind[idx],
+        mirror=new[layout.mirror[idx]],
+        surface=layout.surface[idx],
+        paddle=layout.paddle[idx],
+        relax=None,
+        lid=None,
+    )
+
+
+def test_water_released_on_the_mild_slope_slides_down_it(monkeypatch):
+    """A slab of water 2.6 dp thick released at rest on the 1:20 slope, alone in the flume, slides
+    down it: its centre of mass accelerates along the slope at g sin(phi), the plane wall pushing
+    only along its normal (water's viscosity changes that by less than 1e-3 here).
+
+    Tolerance 20 %: the discrete wall's pressure on a film two or three particles thick is not
+    exactly normal to it (measured: 0.91 g sin(phi) t at t = 0.5 s). On the staircase that the
+    scene lattice cut by the slope gave as the wall, the slab moved at 0.70 g sin(phi) t, and its
+    leading edge climbed the slope (x_max + 0.24 m in 2 s)."""
+    dp = 0.02
+    build = simulate.build_layout
+    monkeypatch.setattr(simulate, "build_layout", lambda scene: _slab_on_the_slope(build(scene), dp))
+    # Still depth 0.31 m: the scene lattice then has water over x = 6.6 .. 7.6 m to cut the slab from;
+    # H/h0 = 1e-6: the paddle, 4.6 m from the slab, moves by a millimetre.
+    scene = load_scene(
+        "mild-solid",
+        {
+            "dp": dp,
+            "still_depth": 0.31,
+            "height_ratio": 1e-6,
+            "turbulence": False,
+            "t_end": 0.5,
+            "output_interval": 0.5,
+        },
+    )
+    result = isph.run(scene)
+    assert result.summary["status"] == "ok"
+    first, last = result.frames[0], result.frames[-1]
+    fluid = last.kind == Kind.FLUID
+    cot = scene.geometry.slope_cot
+    down = -np.array([cot, 1.0]) / np.hypot(cot, 1.0)
+    speed = float(np.mean(last.velocity[fluid] @ down))
+    expected = 9.81 / np.hypot(cot, 1.0) * last.time
+    assert np.all(first.velocity[fluid] == 0.0)
+    assert speed == pytest.approx(expected, rel=0.2)
 
 
 def test_paddle_body_and_profile_start():

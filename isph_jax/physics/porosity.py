@@ -152,7 +152,7 @@ CLOSEST_DP = 0.8
 """Closest approach of two particles the initial relaxation allows, in dp."""
 
 RELAX_ITERATIONS = 300
-"""Iterations of the initial relaxation at porous interfaces (:func:`relax_interfaces`)."""
+"""Iterations of the initial relaxation at lattice seams (:func:`relax_interfaces`)."""
 
 
 def relax_interfaces(
@@ -176,10 +176,12 @@ def relax_interfaces(
     gravity there: its term ``P_i sum_j V_j grad W_ij`` is large wherever the
     arrangement does not match the apparent volumes (measured on the porous
     still-water tank at dp = 0.01 m: 20.7 m/s^2 RMS over the fluid deeper than
-    3h, 120 m/s^2 at worst, at the foot of the block).
+    3h, 120 m/s^2 at worst, at the foot of the block). The same holds where
+    the lattice turned along a solid slope meets the scene lattice (kernel
+    sums up to 25 % too high as built; ``medium`` None: clear water only).
 
     Before the run, the ``movable`` particles (``[n]`` bool: fluid near the
-    regions' outlines) are moved by Adam steps of 0.02 dp to minimise, over
+    regions' outlines and the slopes' seams) are moved by Adam steps of 0.02 dp to minimise, over
     the ``interior`` particles (``[n]`` bool: fluid whose support lies inside
     the water),
 

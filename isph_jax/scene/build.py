@@ -88,6 +88,10 @@ class Layout:
     """``(movable, interior)`` ``[n]`` bool: the particles the initial relaxation at porous
     interfaces moves, and those whose support lies inside the water (see
     :func:`isph_jax.physics.porosity.relax_interfaces`); None: no relaxation."""
+    lid: tuple[np.ndarray, np.ndarray] | None = None
+    """``(points [m, 2], pressure [m])``: the particle arrangement continued above the
+    water's surface, with the hydrostatic pressure continued (negative), so that the
+    relaxation sees full supports up to the surface; not particles of the run."""
 
     def with_fluid(self, points: np.ndarray, pressure: np.ndarray) -> Layout:
         """This layout with fluid particles at rest added at ``points`` ``[m, 2]`` (pressures ``[m]``).
@@ -144,7 +148,8 @@ def lattice_fill(
 
     One lattice anchored at the origin serves every particle kind, so that
     fluid, wall and dummy particles continue each other without gaps or
-    overlaps along any boundary, straight or sloping. Rows sit at
+    overlaps along horizontal and vertical boundaries (along a slope it is
+    turned, see :func:`container`). Rows sit at
     ``z = (k + 1/2) az``; hexagonal rows alternate between column offsets
     ``ax/4`` and ``3 ax/4``, so that a boundary at x = 0 or at any whole
     multiple of ``ax`` sees the same arrangement on both sides. ``spacing``
@@ -225,16 +230,84 @@ def container(vertices: np.ndarray, dp: float, h: float, arrangement: str, spaci
     particles (outside, within :func:`boundary_band` of the surface, not above
     the walls), their layer (0 = wall: within dp of the surface; 1 = dummy) and
     the nearest point of the surface to each.
+
+    Along horizontal and vertical walls the scene lattice continues across the
+    surface. Along a sloping wall it would cut the surface into a staircase
+    (on a 1:20 slope at dp = 0.02 m a riser of one row every 0.37 m, as high as
+    the swash tongue is thick), so there the lattice is turned to follow the
+    slope (:func:`slope_lattice`) within the boundary band on either side.
     """
     band = boundary_band(h, dp)
+    ax, az = spacing or lattice_spacing(dp, arrangement)
     top = max(vertices[0, 1], vertices[-1, 1])
     lo, hi = vertices.min(axis=0) - band, vertices.max(axis=0) + band
-    pts = lattice_fill(lo[0], hi[0], lo[1], top, dp, arrangement, spacing)
+    pts = lattice_fill(lo[0], hi[0], lo[1], top, dp, arrangement, (ax, az))
+    cover = turned_reach(h, dp, az)
+    turned = []
+    for a, b in sloping_segments(vertices, dp):
+        own, _ = slope_frame(pts, a, b, cover)
+        pts = pts[~own]
+        turned.append(slope_lattice(a, b, cover, arrangement, (ax, az)))
+    if turned:
+        # Where the turned and the scene lattice meet (the edge of the band, the wedge
+        # under a slope's toe) a scene point too close to a turned one goes.
+        extra = np.concatenate(turned)
+        closest = np.where(inside_polygon(pts, vertices), SEAM_DP, SEAM_SOLID_DP) * dp
+        pts = pts[cKDTree(extra).query(pts)[0] >= closest]
+        pts = np.concatenate([pts, extra[extra[:, 1] <= top]])
     inside = inside_polygon(pts, vertices)
     nearest, dist = nearest_on_polyline(pts, vertices)
     solid = ~inside & (dist < band)
     layer = np.where(dist[solid] < dp, 0, 1)
     return pts[inside], pts[solid], layer, nearest[solid]
+
+
+def sloping_segments(vertices: np.ndarray, dp: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The segments ``(a, b)`` of the polyline that are neither horizontal nor vertical."""
+    return [(a, b) for a, b in itertools.pairwise(vertices) if np.all(np.abs(b - a) > 1e-9 * dp)]
+
+
+def turned_reach(h: float, dp: float, az: float) -> float:
+    """How far [m] the lattice turned along a slope reaches on either side of it: whole rows covering the band."""
+    return math.ceil(boundary_band(h, dp) / az) * az
+
+
+def slope_frame(points: np.ndarray, a: np.ndarray, b: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray]:
+    """Which ``points`` lie within ``band`` of the segment a -> b, over it (not past its ends); and ``(s, d)``.
+
+    ``s`` is the distance along the segment from a, ``d`` the signed distance
+    from its line, positive on the solid side (right of a -> b, see :func:`container`).
+    """
+    length = float(np.linalg.norm(b - a))
+    t = (b - a) / length
+    n = np.array([t[1], -t[0]])
+    rel = points - a
+    sd = np.stack([rel @ t, rel @ n], axis=1)
+    own = (sd[:, 0] >= 0.0) & (sd[:, 0] < length) & (np.abs(sd[:, 1]) < band)
+    return own, sd
+
+
+def slope_lattice(a: np.ndarray, b: np.ndarray, band: float, arrangement: str, spacing) -> np.ndarray:
+    """The scene lattice turned to follow the sloping segment a -> b, ``band / az`` rows on either side of it.
+
+    Rows parallel to the segment at ``d = (k + 1/2) az`` from it, points
+    ``ax`` apart along it (hexagonal rows alternate offsets ax/4 and 3 ax/4,
+    as in :func:`lattice_fill`), from a up to b: the same arrangement as
+    along a horizontal bed, so that a particle beside the slope sees the
+    support it would see beside the bed.
+    """
+    ax, az = spacing
+    length = float(np.linalg.norm(b - a))
+    t = (b - a) / length
+    n = np.array([t[1], -t[0]])
+    rows = round(band / az)
+    k = np.arange(-rows, rows)
+    j = np.arange(0, math.ceil(length / ax) + 1)
+    K, J = np.meshgrid(k, j, indexing="ij")
+    off = 0.5 if arrangement == "square" else np.where(K % 2 == 0, 0.25, 0.75)
+    s, d = ((J + off) * ax).ravel(), ((K + 0.5) * az).ravel()
+    keep = s < length
+    return a + s[keep, None] * t + d[keep, None] * n
 
 
 def near_regions(points: np.ndarray, polygons, tol: float) -> np.ndarray:
@@ -246,6 +319,12 @@ def near_regions(points: np.ndarray, polygons, tol: float) -> np.ndarray:
     return hit
 
 
+SEAM_DP = 0.5
+"""Closest approach [dp] of a scene-lattice fluid point to the lattice turned along a slope
+(:func:`container`); the initial relaxation then evens the seam out (measured at dp = 0.02 m:
+kernel sums of the fluid within 1.5 % of a full lattice, against up to 25 % as built)."""
+SEAM_SOLID_DP = 0.75
+"""The same for boundary points, which do not move (the wedge under a slope's toe)."""
 OVERLAP_DP = 0.8
 """Where the clear-water and porous lattices meet, a clear-lattice particle
 closer than this many dp to a porous-lattice particle is dropped (the two
@@ -253,16 +332,21 @@ lattices are not commensurate, so some pairs start far closer than either
 spacing)."""
 
 
-def relax_masks(position: np.ndarray, kind: np.ndarray, depth: np.ndarray, outlines, h: float):
+def relax_masks(position: np.ndarray, kind: np.ndarray, depth: np.ndarray, outlines, h: float, slopes=(), reach=0.0):
     """``(movable, interior)`` for :attr:`Layout.relax`.
 
     Fluid more than 2h below its surface (``depth`` ``[n]`` [m]) is interior;
-    interior fluid within 3h of one of the polylines ``outlines`` (closed) may move.
+    interior fluid within 3h of one of the polylines ``outlines`` (closed) may
+    move, and so may interior fluid within ``reach`` + 3h of one of the
+    segments ``slopes`` (where the lattice turned along a slope meets the
+    scene lattice, see :func:`container`).
     """
     interior = (kind == Kind.FLUID) & (depth > 2.0 * h)
     near = np.zeros(len(position), bool)
     for line in outlines:
         near |= nearest_on_polyline(position, np.vstack([line, line[:1]]))[1] < 3.0 * h
+    for a, b in slopes:
+        near |= nearest_on_polyline(position, np.array([a, b]))[1] < reach + 3.0 * h
     return interior & near, interior
 
 
@@ -509,8 +593,10 @@ def flume_extent(scene) -> tuple[float, float | None]:
 def build_flume(scene) -> Layout:
     """A wave flume: flat bed, optional plane slope 1:s to the end, still water h0, paddle or profile start.
 
-    The solid surface is one polyline (left wall, bed, slope, end wall), so
-    the wall and dummy layers follow the slope without gaps. With a paddle,
+    The solid surface is one polyline (left wall, bed, slope, end wall); along
+    the slope the lattice is turned to follow it (:func:`container`), and the
+    seams where it meets the scene lattice are relaxed before the run
+    (:attr:`Layout.relax`, with a :attr:`Layout.lid` over the water). With a paddle,
     the boundary particles behind the left wall above the bed form the paddle
     body (they slide over the bed's particles, which extend under them).
     With a profile start the fluid fills the lattice below ``h0 + eta(x)``
@@ -586,14 +672,30 @@ def build_flume(scene) -> Layout:
         built |= {"flat_length": beach.toe_x, "slope_cot": beach.slope_cot}
     if crest is not None:
         built["crest_x"] = crest
-    relax = None
-    if region is not None:
-        if "layer_offset" in g:
-            built["layer_offset"] = g.layer_offset
+    if region is not None and "layer_offset" in g:
+        built["layer_offset"] = g.layer_offset
+    relax, lid = None, None
+    slopes = sloping_segments(vertices, dp)
+    if region is not None or slopes:
         below = np.concatenate([surface[keep] - fluid[:, 1], np.zeros(len(walls))])
-        relax = relax_masks(layout.position, layout.kind, below, region.polygons, h)
+        if region is None:
+            # Over a solid slope the turned lattice meets the water's surface (near the
+            # shoreline): the lid lets the relaxation reach up to the surface.
+            above = ~keep & (inside[:, 1] < surface + 2.0 * h + az)
+            lid = (inside[above], rho * grav * (surface[above] - inside[above, 1]))
+            below = np.where(layout.kind == Kind.FLUID, np.inf, 0.0)
+        outlines = () if region is None else region.polygons
+        relax = relax_masks(layout.position, layout.kind, below, outlines, h, slopes, turned_reach(h, dp, az))
     return dataclasses.replace(
-        layout, velocity=velocity, built=built, paddle=paddle, beach=beach, still_depth=h0, porous=region, relax=relax
+        layout,
+        velocity=velocity,
+        built=built,
+        paddle=paddle,
+        beach=beach,
+        still_depth=h0,
+        porous=region,
+        relax=relax,
+        lid=lid,
     )
 
 
