@@ -31,8 +31,8 @@ def _hydrostatic_rms(frame, h0):
 
 @pytest.fixture(scope="module")
 def still_water():
-    # 0.4 m deep tank at dp = 0.02 m (399 fluid particles), 1 s = 4000 steps.
-    scene = isph.load_scene("still-water", dp=0.02, t_end=1.0, output_interval=0.5)
+    # 0.4 m deep, 0.2 m wide tank at dp = 0.01 m (817 fluid particles), 1 s = 4000 steps.
+    scene = isph.load_scene("still-water", dp=0.01, tank_length=0.2, t_end=1.0, output_interval=0.1)
     return scene, isph.run(scene)
 
 
@@ -41,10 +41,11 @@ def test_still_water_stays_hydrostatic_for_one_second(still_water, validation):
     assert result.summary["status"] == "ok"
     assert result.summary["max_ppe_residual"] <= scene.numerics.ppe_max_residual
     h0 = scene.geometry.water_depth
-    # Tolerance 3 % RMS of rho g h0: the Dirichlet condition P = 0 sits at the
-    # centres of the surface particles, half a row (0.0093 m) below the water
-    # line, a first-order error of 0.0093 / 0.4 = 2.3 % at every particle; the
-    # rest is the particle-scale noise (measured: 2.3 % RMS at 1 s).
+    # Tolerance 2 % RMS of rho g h0 (the acceptance criterion), at any frame
+    # over the second. The Dirichlet condition P = 0 sits at the centres of the
+    # surface particles, half a row (0.0047 m at dp = 0.01 m) below the water
+    # line, a first-order error of 0.0047 / 0.4 = 1.2 % at every particle; the
+    # rest is particle-scale noise. At dp = 0.02 m the half row alone is 2.3 %.
     rms = [_hydrostatic_rms(frame, h0) for frame in result.frames]
     validation(
         "core-still-water-pressure",
@@ -52,12 +53,12 @@ def test_still_water_stays_hydrostatic_for_one_second(still_water, validation):
         "",
         "rho g (h0 - z)",
         f"{rms[-1]:.1%} RMS at 1 s (largest {max(rms):.1%}); P = 0 at the surface particles' centres, half a row "
-        "below the water line, alone accounts for 2.3 %",
-        max(rms) < 0.03,
-        "3 %",
+        "below the water line, alone accounts for 1.2 %",
+        max(rms) < 0.02,
+        "2 %",
         scene.numerics.dp,
     )
-    assert max(rms) < 0.03
+    assert max(rms) < 0.02
 
 
 def test_still_water_particles_stay_put(still_water, validation):
@@ -81,12 +82,13 @@ def test_still_water_particles_stay_put(still_water, validation):
     )
     # "At rest": RMS speed below 0.2 % of the long-wave speed sqrt(g h0) = 1.98 m/s,
     # i.e. under 2 % of the particle speeds of the solitary waves this solver is for
-    # (0.1 .. 0.3 sqrt(g h0)). Measured 2.2e-3 m/s = 0.11 %.
+    # (0.1 .. 0.3 sqrt(g h0)). Measured 1.4e-3 m/s = 0.07 %.
     assert np.sqrt(np.mean(speed**2)) < 0.002 * np.sqrt(G * h0)
-    # No particle wanders by a whole spacing (measured 0.63 dp, at the top corners).
+    # No particle wanders by a whole spacing (measured 0.45 dp).
     assert np.abs(last.position[fluid] - first.position[fluid]).max() < scene.numerics.dp
     x = last.position[fluid, 0]
-    assert x.min() > 0.0 and x.max() < scene.geometry.tank_length  # nothing through the side walls
+    length = result.summary["geometry_built"]["tank_length"]  # 0.2 m snapped to whole columns
+    assert x.min() > 0.0 and x.max() < length  # nothing through the side walls
 
 
 def _ax(scene):
