@@ -156,19 +156,23 @@ def laws_table(results: Path) -> str:
     data = json.loads((results / "runup_laws.json").read_text())
     body = []
     for c in data["cases"]:
-        if c["status"] != "ok":
+        laws = c.get("laws_runup_over_h0") or {}
+        if c["status"] != "ok" and (c.get("runup_over_h0") is None or not laws):
             body.append([c["case"], "-", "-", "-", c["status"], "-", "-", "-"])
             continue
-        laws = c["laws_runup_over_h0"]
         slope = "steep 1:2.08" if c["scene"].startswith("steep") else "mild 1:20"
         regime = " (breaks)" if c["breaking_expected"] else ""
+        # A run that stopped keeps its runup up to the last good frame; the row says so.
+        runup = f"{c['runup_over_h0']:.3f}"
+        if c["status"] != "ok":
+            runup += f" at {c['runup_time_s']:.2f} s, before the run stopped: {c['status']}"
         body.append(
             [
                 f"{slope}, H/h0 = {c['H_over_h0']:g}{regime}",
                 f"{c['n_fluid']:,}",
                 f"{c['steps']:,}",
                 f"{c['wall_s']:.0f}",
-                f"{c['runup_over_h0']:.3f}",
+                runup,
                 " / ".join(LAW_LABELS.get(k, k) for k in laws),
                 " / ".join(f"{v:.3f}" for v in laws.values()),
                 " / ".join(f"{100 * c['error_vs_law'][k]:+.1f}" for k in laws) + " %",

@@ -7,8 +7,9 @@ same cases and prints the full table. Paddle start, dp = 0.01 m (h0 / dp = 21).
 
 Tolerance: 15 % of the law. The laws themselves follow the laboratory runup to about 10 %
 (Synolakis 1987, Fig. 9 and 12; Li & Raichlen 2001), and at dp = 0.01 m the simulated runup is
-still changing with resolution: on the steep slope it rose by 13 % from dp = 0.02 to 0.01 m
-(benchmarks/runup_resolution.py), so a few per cent of discretisation error remain.
+still changing with resolution: on the steep slope (H/h0 = 0.163) R/h0 rose from 0.366 at
+dp = 0.02 m to 0.444 at 0.01 m on the build of 2026-12-18, so a few per cent of discretisation
+error remain.
 """
 
 from __future__ import annotations
@@ -27,9 +28,9 @@ CASES = [
         marks=pytest.mark.xfail(
             strict=True,
             reason=UNDER_RESOLVED.format(
-                "+16.2 % (R/h0 0.273 against 0.235); the build of 2026-12-12 measured +6.9 %. This runup is "
-                "about six spacings high; a rounding-level change of a run has been seen to move R by 6 % "
-                "(README, Known limitations); which change since then moved it was not traced"
+                "+18.2 % (R/h0 0.277 against 0.235) with the wall turned along the slope (2026-12-18; +16.2 % "
+                "on the staircase wall before). This runup is about six spacings high; a rounding-level change "
+                "of a run has been seen to move R by 6 % (README, Known limitations)"
             ),
         ),
     ),
@@ -39,20 +40,28 @@ CASES = [
         0.25,
         "li_raichlen",
         marks=pytest.mark.xfail(
-            strict=True, reason=UNDER_RESOLVED.format("-20.6 % (0.52 -> 0.60 from dp 0.02 to 0.01)")
+            strict=True,
+            reason=UNDER_RESOLVED.format("-16.9 % (R/h0 0.632 against 0.761; -20.6 % on the staircase wall before)"),
         ),
     ),
     pytest.param(
         "mild-solid",
         0.188,
         "synolakis_breaking",
-        marks=pytest.mark.xfail(strict=True, reason=UNDER_RESOLVED.format("about -50 %: the thin swash on 1:20")),
+        marks=pytest.mark.xfail(
+            strict=True,
+            reason="on 2026-12-18 the run stopped at 7.83 s: a particle from the swash zone left the domain at "
+            "14 m/s (R/h0 0.303 up to then, -28 % against 0.419); -52 % on the staircase wall before",
+        ),
     ),
     pytest.param(
         "mild-solid",
         0.28,
         "synolakis_breaking",
-        marks=pytest.mark.xfail(strict=True, reason=UNDER_RESOLVED.format("about -50 %: the thin swash on 1:20")),
+        marks=pytest.mark.xfail(
+            strict=True,
+            reason=UNDER_RESOLVED.format("-20.0 % (R/h0 0.423 against 0.529; -53 % on the staircase wall before)"),
+        ),
     ),
 ]
 T_END = {"steep-solid": 4.5, "mild-solid": 10.0}
