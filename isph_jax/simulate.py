@@ -186,20 +186,18 @@ def relaxed(scene: Scene, layout: Layout, medium: Medium | None) -> Layout:
     h = smoothing_length(scene)
     movable, interior = layout.relax
     fluid = layout.kind == 0
-    position, pressure = layout.position, layout.pressure
+    position, pressure, water = layout.position, layout.pressure, fluid
     if layout.lid is not None:
         # The lid takes part as fixed water above the surface, then goes.
         lid, lid_p = layout.lid
         none = np.zeros(len(lid), bool)
         position, pressure = np.concatenate([position, lid]), np.concatenate([pressure, lid_p])
-        movable, interior, fluid = (
+        movable, interior, water = (
             np.concatenate([a, b]) for a, b in [(movable, none), (interior, none), (fluid, ~none)]
         )
     spec = neighbours.allocate(position, SUPPORT * h, layout.bounds, layout.periodic_length)
-    moved = np.asarray(porosity.relax_interfaces(position, movable, interior, medium, params, spec, fluid, pressure))[
-        : len(layout.kind)
-    ]
-    fluid = layout.kind == 0
+    moved = porosity.relax_interfaces(position, movable, interior, medium, params, spec, water, pressure)
+    moved = np.asarray(moved)[: len(layout.kind)]
     shift = moved - layout.position
     pressure = np.maximum(layout.pressure + rho * shift @ g, 0.0)
     surface = np.where(fluid[:, None], moved, layout.surface)

@@ -85,8 +85,8 @@ class Layout:
     still_depth: float | None = None
     porous: PorousRegion | None = None
     relax: tuple[np.ndarray, np.ndarray] | None = None
-    """``(movable, interior)`` ``[n]`` bool: the particles the initial relaxation at porous
-    interfaces moves, and those whose support lies inside the water (see
+    """``(movable, interior)`` ``[n]`` bool: the particles the initial relaxation at lattice
+    seams (porous interfaces, slopes) moves, and those whose support lies inside the water (see
     :func:`isph_jax.physics.porosity.relax_interfaces`); None: no relaxation."""
     lid: tuple[np.ndarray, np.ndarray] | None = None
     """``(points [m, 2], pressure [m])``: the particle arrangement continued above the
@@ -245,8 +245,7 @@ def container(vertices: np.ndarray, dp: float, h: float, arrangement: str, spaci
     cover = turned_reach(h, dp, az)
     turned = []
     for a, b in sloping_segments(vertices, dp):
-        own, _ = slope_frame(pts, a, b, cover)
-        pts = pts[~own]
+        pts = pts[~beside_segment(pts, a, b, cover)]
         turned.append(slope_lattice(a, b, cover, arrangement, (ax, az)))
     if turned:
         # Where the turned and the scene lattice meet (the edge of the band, the wedge
@@ -272,19 +271,19 @@ def turned_reach(h: float, dp: float, az: float) -> float:
     return math.ceil(boundary_band(h, dp) / az) * az
 
 
-def slope_frame(points: np.ndarray, a: np.ndarray, b: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray]:
-    """Which ``points`` lie within ``band`` of the segment a -> b, over it (not past its ends); and ``(s, d)``.
-
-    ``s`` is the distance along the segment from a, ``d`` the signed distance
-    from its line, positive on the solid side (right of a -> b, see :func:`container`).
-    """
+def _segment_frame(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Length, unit tangent and unit normal towards the solid side (right of a -> b, see :func:`container`)."""
     length = float(np.linalg.norm(b - a))
     t = (b - a) / length
-    n = np.array([t[1], -t[0]])
+    return length, t, np.array([t[1], -t[0]])
+
+
+def beside_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray, band: float) -> np.ndarray:
+    """``[n]`` bool: which ``points`` lie within ``band`` of the line through a and b, over the segment (not past its ends)."""
+    length, t, n = _segment_frame(a, b)
     rel = points - a
-    sd = np.stack([rel @ t, rel @ n], axis=1)
-    own = (sd[:, 0] >= 0.0) & (sd[:, 0] < length) & (np.abs(sd[:, 1]) < band)
-    return own, sd
+    along = rel @ t
+    return (along >= 0.0) & (along < length) & (np.abs(rel @ n) < band)
 
 
 def slope_lattice(a: np.ndarray, b: np.ndarray, band: float, arrangement: str, spacing) -> np.ndarray:
@@ -297,9 +296,7 @@ def slope_lattice(a: np.ndarray, b: np.ndarray, band: float, arrangement: str, s
     support it would see beside the bed.
     """
     ax, az = spacing
-    length = float(np.linalg.norm(b - a))
-    t = (b - a) / length
-    n = np.array([t[1], -t[0]])
+    length, t, n = _segment_frame(a, b)
     rows = round(band / az)
     k = np.arange(-rows, rows)
     j = np.arange(0, math.ceil(length / ax) + 1)
@@ -322,7 +319,7 @@ def near_regions(points: np.ndarray, polygons, tol: float) -> np.ndarray:
 SEAM_DP = 0.5
 """Closest approach [dp] of a scene-lattice fluid point to the lattice turned along a slope
 (:func:`container`); the initial relaxation then evens the seam out (measured at dp = 0.02 m:
-kernel sums of the fluid within 1.5 % of a full lattice, against up to 25 % as built)."""
+kernel sums of the fluid within 1.2 % of a full lattice, against up to 25 % as built)."""
 SEAM_SOLID_DP = 0.75
 """The same for boundary points, which do not move (the wedge under a slope's toe)."""
 OVERLAP_DP = 0.8
@@ -676,16 +673,16 @@ def build_flume(scene) -> Layout:
         built["layer_offset"] = g.layer_offset
     relax, lid = None, None
     slopes = sloping_segments(vertices, dp)
-    if region is not None or slopes:
+    if region is not None:
         below = np.concatenate([surface[keep] - fluid[:, 1], np.zeros(len(walls))])
-        if region is None:
-            # Over a solid slope the turned lattice meets the water's surface (near the
-            # shoreline): the lid lets the relaxation reach up to the surface.
-            above = ~keep & (inside[:, 1] < surface + 2.0 * h + az)
-            lid = (inside[above], rho * grav * (surface[above] - inside[above, 1]))
-            below = np.where(layout.kind == Kind.FLUID, np.inf, 0.0)
-        outlines = () if region is None else region.polygons
-        relax = relax_masks(layout.position, layout.kind, below, outlines, h, slopes, turned_reach(h, dp, az))
+        relax = relax_masks(layout.position, layout.kind, below, region.polygons, h, slopes, turned_reach(h, dp, az))
+    elif slopes:
+        # Over a solid slope the turned lattice meets the water's surface (near the shoreline):
+        # the lid gives every fluid particle a full support, so all of it counts as interior.
+        above = ~keep & (inside[:, 1] < surface + 2.0 * h + az)
+        lid = (inside[above], rho * grav * (surface[above] - inside[above, 1]))
+        below = np.where(layout.kind == Kind.FLUID, np.inf, 0.0)
+        relax = relax_masks(layout.position, layout.kind, below, (), h, slopes, turned_reach(h, dp, az))
     return dataclasses.replace(
         layout,
         velocity=velocity,
