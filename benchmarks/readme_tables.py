@@ -15,7 +15,9 @@ and is rebuilt from a file in ``benchmarks/results/``:
   whether it passed;
 - ``runup-resolution``: ``runup_resolution.json`` (``benchmarks/runup_resolution.py``),
   the speed-accuracy table;
-- ``runup-laws``: ``runup_laws.json`` (``benchmarks/runup_laws.py``).
+- ``runup-laws``: ``runup_laws.json`` (``benchmarks/runup_laws.py``);
+- ``permeability-sweep``: ``permeability_sweep.json`` and ``permeability_law_fit.json``
+  (``benchmarks/permeability_sweep.py``), runup against Kp with the law fits.
 
 Run::
 
@@ -26,6 +28,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import re
 import sys
@@ -149,7 +152,51 @@ def resolution_table(results: Path) -> str:
             ]
         )
     header = ["start", "dtype", "dp [m]", "particles", "steps", "wall s", "R/h0", "vs next finer", "vs finest"]
-    return _rows_table([*header, "mean PPE residual"], body)
+    return _rows_table([*header, "mean PPE residual"], body) + "\n\n" + "\n".join(_resolution_findings(runs))
+
+
+def _resolution_findings(runs: list[dict]) -> list[str]:
+    """The choices the table answers, as sentences: which dp is within 2 % and 5 % of the finest run, and the
+    float32 / profile-start ratios at equal dp."""
+    lines = []
+    for generation, dtype in dict.fromkeys((r["generation"], r["dtype"]) for r in runs):
+        same = sorted((r for r in runs if (r["generation"], r["dtype"]) == (generation, dtype)), key=lambda r: -r["dp"])
+        finest = same[-1]
+        if len(same) < 2:
+            continue
+        parts = []
+        for tol in (0.02, 0.05):
+            # the coarsest spacing from which every finer run is within tol of the finest
+            coarsest = None
+            for r in reversed(same[:-1]):
+                if abs(r["runup_over_h0"] / finest["runup_over_h0"] - 1) > tol:
+                    break
+                coarsest = r
+            if coarsest is not None:
+                parts.append(
+                    f"within {100 * tol:.0f} % at dp <= {coarsest['dp']:g} m (there "
+                    f"{coarsest['n_fluid'] + coarsest['n_boundary']:,} particles, {coarsest['wall_s']:.0f} s)"
+                )
+            else:
+                parts.append(f"no coarser run within {100 * tol:.0f} %")
+        lines.append(
+            f"- **{generation}, {dtype}**: against the finest run (dp = {finest['dp']:g} m, "
+            f"{finest['wall_s']:.0f} s): " + "; ".join(parts) + "."
+        )
+
+    def pair(a: dict, b: dict) -> str:
+        return f"R x {a['runup_over_h0'] / b['runup_over_h0']:.3f}, wall time x {a['wall_s'] / b['wall_s']:.2f}"
+
+    by = {(r["generation"], r["dtype"], r["dp"]): r for r in runs}
+    for (generation, dtype, dp), r in sorted(by.items(), key=lambda kv: (kv[0][0], -kv[0][2])):
+        if dtype == "float32" and (generation, "float64", dp) in by:
+            lines.append(
+                f"- float32 / float64, {generation}, dp = {dp:g} m: {pair(r, by[(generation, 'float64', dp)])}."
+            )
+    for (generation, dtype, dp), r in sorted(by.items(), key=lambda kv: (kv[0][1], -kv[0][2])):
+        if generation == "profile" and ("paddle", dtype, dp) in by:
+            lines.append(f"- profile / paddle start, {dtype}, dp = {dp:g} m: {pair(r, by[('paddle', dtype, dp)])}.")
+    return lines
 
 
 def laws_table(results: Path) -> str:
@@ -182,10 +229,72 @@ def laws_table(results: Path) -> str:
     return _rows_table(header, body) + f"\n\ndp = {data['settings']['dp']:g} m, paddle start."
 
 
+SERIES_LABELS = {"beach": "beach, H/h0 = {:g}", "layer": "layer Lb = {:.2f} m"}
+
+
+def _series_key(series: str) -> tuple[int, float]:
+    kind, _, value = series.partition(":")
+    return (0 if kind == "beach" else 1, float(value))
+
+
+def sweep_table(results: Path) -> str:
+    points = json.loads((results / "permeability_sweep.json").read_text())
+    fits = json.loads((results / "permeability_law_fit.json").read_text())
+    weights = {p["drag_weight"] for p in points if p["series"] != "solid"}
+    dps = {p["dp"] for p in points}
+    if len(weights) != 1 or len(dps) != 1:
+        raise ValueError(f"permeability_sweep.json mixes drag weights {weights} or spacings {dps}: one table each")
+    (weight,), (dp,) = weights, dps
+    series = sorted({p["series"] for p in points if p["series"] != "solid"}, key=_series_key)
+    kps = sorted({p["permeability"] for p in points if p["series"] != "solid"})
+    cell: dict[tuple[str, float], str] = {}
+    for p in points:
+        if p["series"] == "solid":
+            continue
+        if p["status"] != "ok":
+            cell[(p["series"], p["permeability"])] = "stopped: " + p["status"]
+        else:
+            ratio = p["runup_ratio"]
+            text = f"{p['runup_over_h0']:.3f} / {ratio:.2f}" if ratio is not None else f"{p['runup_over_h0']:.3f}"
+            cell[(p["series"], p["permeability"])] = text + f" ({p['wall_s']:.0f} s)"
+    body = [[f"{kp:.2e}", *(cell.get((s, kp), "") for s in series)] for kp in kps]
+
+    def falls(s: str) -> str:
+        r = [
+            p["runup_over_h0"]
+            for p in sorted(points, key=lambda p: p["permeability"] or 0.0)
+            if p["series"] == s and p["status"] == "ok"
+        ]
+        steps = [b / a - 1 for a, b in itertools.pairwise(r)]
+        if len(r) < 2:
+            return "-"
+        if all(d <= 0 for d in steps):
+            return "yes"
+        return f"no (largest step up {100 * max(steps):+.1f} %)"
+
+    fit = {f["series"]: f for f in fits if f["drag_weight"] == weight and f["dp"] == dp}
+    body.append(["falls with Kp", *(falls(s) for s in series)])
+    for label, key, fmt in (("fit k1", "k1", ".3f"), ("fit k2", "k2", ".4f")):
+        body.append(
+            [label, *(f"{fit[s][key]:{fmt}} +- {fit[s][key + '_se']:{fmt}}" if s in fit else "" for s in series)]
+        )
+    body.append(["RMS log residual", *(f"{fit[s]['rms_log_residual']:.3f}" if s in fit else "" for s in series)])
+    header = ["Kp [m^2]", *(SERIES_LABELS[s.partition(":")[0]].format(float(s.partition(":")[2])) for s in series)]
+    solid = sorted((p for p in points if p["series"] == "solid"), key=lambda p: p["H_over_h0"])
+    rs = ", ".join(f"R/h0 = {p['runup_over_h0']:.3f} at H/h0 = {p['H_over_h0']:g}" for p in solid)
+    fluid = sorted({p["n_fluid"] for p in points if p["series"] != "solid" and p["n_fluid"]})
+    return _rows_table(header, body) + (
+        f"\n\nEach cell is R/h0 / R/Rs (wall time). dp = {dp:g} m, drag weighting `{weight}`, "
+        f"{fluid[0]:,} - {fluid[-1]:,} fluid particles; the solid slope at the same dp gives {rs}; the layers "
+        "carry the H/h0 = 0.163 wave. Fit: R = k1 Rs (Kp / h0^2)^k2, least squares on ln(R / Rs)."
+    )
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "validation": validation_table,
     "runup-resolution": resolution_table,
     "runup-laws": laws_table,
+    "permeability-sweep": sweep_table,
 }
 
 
