@@ -7,7 +7,10 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-VALIDATION = REPO.parent / "shared" / "validation"
+SHARED_VALIDATION = REPO.parent / "shared" / "validation"
+"""Measured data kept beside the repository (``../shared/validation``), when there is such a folder."""
+VALIDATION = SHARED_VALIDATION if SHARED_VALIDATION.is_dir() else REPO / "tests" / "data"
+"""Where :func:`load_reference` reads: the shared folder, else the copies in ``tests/data`` (see its README)."""
 
 
 def square_lattice(n: int, dp: float) -> np.ndarray:

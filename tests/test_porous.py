@@ -289,6 +289,7 @@ def test_porous_still_water_runs_clean(porous_still_water):
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="the pressure sits below hydrostatic by a nearly uniform offset: measured after 1 s at dp = 0.01 m, "
     "pressure RMS 2.4 % of rho g h0 inside the block and 3.0 % outside, the mean outside -3.0 % (-1.8 % to -3.0 % "
     "over the frames at 0.1 s intervals); RMS speed 0.017 m/s. The Dirichlet P = 0 at the surface particles' "

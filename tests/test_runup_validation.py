@@ -1,7 +1,8 @@
 """Runup on the study's solid slopes against the runup laws (slow: about an hour on two CPU cores).
 
 Cases that do not reach the tolerance yet are ``xfail(strict=True)`` with the measured error in
-the reason (strict: the marker must go the day they pass). Run with
+the reason (strict: the marker must go the day they pass; ``raises``: only the asserted tolerance, not a
+crash, is the expected failure). Run with
 ``pytest -m slow tests/test_runup_validation.py``; ``benchmarks/runup_laws.py`` runs the
 same cases and prints the full table. Paddle start, dp = 0.01 m (h0 / dp = 21).
 
@@ -27,6 +28,7 @@ CASES = [
         "li_raichlen",
         marks=pytest.mark.xfail(
             strict=True,
+            raises=AssertionError,
             reason=UNDER_RESOLVED.format(
                 "+18.2 % (R/h0 0.277 against 0.235) with the wall turned along the slope (2026-12-18; +16.2 % "
                 "on the staircase wall before). This runup is about six spacings high; a rounding-level change "
@@ -41,6 +43,7 @@ CASES = [
         "li_raichlen",
         marks=pytest.mark.xfail(
             strict=True,
+            raises=AssertionError,
             reason=UNDER_RESOLVED.format("-16.9 % (R/h0 0.632 against 0.761; -20.6 % on the staircase wall before)"),
         ),
     ),
@@ -50,6 +53,7 @@ CASES = [
         "synolakis_breaking",
         marks=pytest.mark.xfail(
             strict=True,
+            raises=(AssertionError, isph.SimulationError),  # the run stopped last time
             reason="on 2026-12-18 the run stopped at 7.83 s: a particle from the swash zone left the domain at "
             "14 m/s (R/h0 0.303 up to then, -28 % against 0.419); -52 % on the staircase wall before",
         ),
@@ -60,6 +64,7 @@ CASES = [
         "synolakis_breaking",
         marks=pytest.mark.xfail(
             strict=True,
+            raises=AssertionError,
             reason=UNDER_RESOLVED.format("-20.0 % (R/h0 0.423 against 0.529; -53 % on the staircase wall before)"),
         ),
     ),

@@ -2,7 +2,9 @@
 
 One of the issue's acceptance checks (the dam-break front within 5 %) does not pass yet
 and is marked ``xfail(strict=True)``: it asserts the tolerance the project aims for,
-so the day it passes the marker must go (strict makes an unexpected pass a failure).
+so the day it passes the marker must go (strict makes an unexpected pass a failure). The markers say
+``raises=AssertionError``: a crash or a missing data file fails the test instead of passing for the
+expected failure.
 What is known about it is in its reason string and in the README.
 """
 
@@ -93,6 +95,7 @@ def test_still_water_particles_stay_put(still_water, validation):
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="known: the fastest particles are surface particles beside the side walls, where the free surface "
     "meets the wall: measured 0.020 m/s (1.0 % of sqrt(g h0)) at 1 s, 0.010 - 0.023 m/s over the second, "
     "while the RMS speed is 0.0014 m/s. Giving the wall particles at the water line P = 0 as well "
@@ -143,6 +146,7 @@ def dam_break():
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="known: the simulated surge front runs 8-12 % ahead of the measurements at dp = a/20, and further "
     "ahead at a/40 (10.6 % against Koshizuka & Oka, 13.9 / 12.1 % against Martin & Moyce): no resolution meets 5 %",
 )
