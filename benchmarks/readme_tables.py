@@ -35,6 +35,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import permeability_sweep
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 README = ROOT / "README.md"
@@ -260,17 +262,13 @@ def sweep_table(results: Path) -> str:
     body = [[f"{kp:.2e}", *(cell.get((s, kp), "") for s in series)] for kp in kps]
 
     def falls(s: str) -> str:
-        r = [
-            p["runup_over_h0"]
-            for p in sorted(points, key=lambda p: p["permeability"] or 0.0)
-            if p["series"] == s and p["status"] == "ok"
-        ]
-        steps = [b / a - 1 for a, b in itertools.pairwise(r)]
-        if len(r) < 2:
+        monotone = permeability_sweep.monotone(points, s, weight)
+        if monotone is None:
             return "-"
-        if all(d <= 0 for d in steps):
+        if monotone:
             return "yes"
-        return f"no (largest step up {100 * max(steps):+.1f} %)"
+        r = [p["runup_over_h0"] for p in permeability_sweep.series_points(points, s, weight)]
+        return f"no (largest step up {100 * max(b / a - 1 for a, b in itertools.pairwise(r)):+.1f} %)"
 
     fit = {f["series"]: f for f in fits if f["drag_weight"] == weight and f["dp"] == dp}
     body.append(["falls with Kp", *(falls(s) for s in series)])

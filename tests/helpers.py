@@ -7,10 +7,8 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_VALIDATION = REPO.parent / "shared" / "validation"
-"""Measured data kept beside the repository (``../shared/validation``), when there is such a folder."""
-VALIDATION = SHARED_VALIDATION if SHARED_VALIDATION.is_dir() else REPO / "tests" / "data"
-"""Where :func:`load_reference` reads: the shared folder, else the copies in ``tests/data`` (see its README)."""
+VALIDATION = REPO / "tests" / "data"
+"""Measured data the tests compare with (see its README for the sources)."""
 
 
 def square_lattice(n: int, dp: float) -> np.ndarray:

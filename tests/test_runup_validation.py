@@ -8,9 +8,9 @@ same cases and prints the full table. Paddle start, dp = 0.01 m (h0 / dp = 21).
 
 Tolerance: 15 % of the law. The laws themselves follow the laboratory runup to about 10 %
 (Synolakis 1987, Fig. 9 and 12; Li & Raichlen 2001), and at dp = 0.01 m the simulated runup is
-still changing with resolution: on the steep slope (H/h0 = 0.163) R/h0 rose from 0.366 at
-dp = 0.02 m to 0.444 at 0.01 m on the build of 2026-12-18, so a few per cent of discretisation
-error remain.
+still changing with resolution: on the steep slope (H/h0 = 0.163) R/h0 is 0.366 / 0.444 / 0.402 at
+dp = 0.02 / 0.01 / 0.0075 m on the build of 2026-12-18 (benchmarks/runup_resolution.py), and a single
+run at dp = 0.01 m moves by 1.9 % when H/h0 changes by one part in 10^8.
 """
 
 from __future__ import annotations
