@@ -7,9 +7,10 @@ with the SPH Laplacian (Shao & Lo 2003)
     lap(P)/rho |_i = sum_j b_ij (P_j - P_i),
     b_ij = -m_j 8 / (rho_i + rho_j)^2 (r_ij . grad_i W_ij) / (r_ij^2 + eta^2)  >= 0.
 
-Unknowns are fluid particles off the free surface and wall particles that see
-water. Free-surface particles (and dry wall particles) carry the Dirichlet
-value P = 0. Dummy particles: PHYSICS.md gives them the pressure of their
+Unknowns are fluid particles off the free surface and wall particles with
+water standing above them. Free-surface particles carry the Dirichlet value
+P = 0. Dry wall particles (:func:`dry_walls`) enter like the dummies below,
+through the hydrostatic extension. Dummy particles: PHYSICS.md gives them the pressure of their
 nearest wall particle. Tying a dummy to a wall unknown inside the operator
 couples fluid rows to wall unknowns without the transposed coupling, and CG
 needs a symmetric matrix. Two symmetric alternatives were tried: the wall
@@ -122,8 +123,8 @@ def solve_pressure(
     coeff,
     source,
     unknown,
-    dummy,
-    dummy_offset,
+    extended,
+    offset,
     initial_pressure,
     tol,
     maxiter: int,
@@ -132,15 +133,15 @@ def solve_pressure(
 
     coeff ``[n, c]`` from :func:`laplacian_coefficients`; source ``[n]``;
     unknown ``[n]`` bool (fluid and wall particles off the free surface);
-    dummy ``[n]`` bool; dummy_offset ``[n, c]``: the pressure of dummy
+    extended ``[n]`` bool (dummies and dry walls); offset ``[n, c]``: the pressure of such a
     neighbour j relative to row particle i, ``P_j - P_i`` (the hydrostatic
     extension ``rho_w g . (r_j - r_i)``, zero for non-dummies), which moves
-    the dummy terms of the Laplacian to the right-hand side; initial_pressure
+    the extended terms of the Laplacian to the right-hand side; initial_pressure
     ``[n]``. Returns P on the unknowns and zero elsewhere, and the true
     relative residual.
     """
     idx = pairs.idx
-    coupling = jnp.where(gather(dummy, idx), 0.0, coeff)  # dummies are not in the operator
+    coupling = jnp.where(gather(extended, idx), 0.0, coeff)  # dummies and dry walls are not in the operator
     diag = jnp.sum(coupling, axis=1)
     diag = jnp.where(unknown & (diag > 0), diag, 1.0)
     mask = unknown.astype(coeff.dtype)
@@ -149,12 +150,12 @@ def solve_pressure(
         coupled = jnp.sum(coupling * gather(x * mask, idx), axis=1)
         return jnp.where(unknown, diag * x - coupled, x)
 
-    rhs = jnp.where(unknown, -source + jnp.sum(coeff * dummy_offset, axis=1), 0.0)
+    rhs = jnp.where(unknown, -source + jnp.sum(coeff * offset, axis=1), 0.0)
     # Without any Dirichlet particle (a closed or periodic box full of water) the
     # operator is singular with the constants as null space; CG then converges
     # for the consistent part of the right-hand side, so its mean is removed
     # (the pressure level is arbitrary there).
-    closed = ~jnp.any(~unknown & ~dummy)
+    closed = ~jnp.any(~unknown & ~extended)
     n_unknown = jnp.maximum(jnp.sum(mask), 1.0)
     rhs = jnp.where(closed & unknown, rhs - jnp.sum(rhs * mask) / n_unknown, rhs)
     # Warm start from the previous pressure without letting it into the derivative:
@@ -199,6 +200,28 @@ def _cg_from_zero(operator, b, tol, maxiter: int, diag):
     return jax.lax.custom_linear_solve(operator, b, solve, symmetric=True)
 
 
+def dry_walls(pairs: Pairs, fluid, wall, gravity, dp) -> jnp.ndarray:
+    """Wall particles with no water standing above them, ``[n]`` bool.
+
+    A wall particle is wet when a fluid neighbour in its support stands more
+    than dp/2 above it (along -g); without gravity, when it has any fluid
+    neighbour. A dry wall is not a PPE unknown: like a dummy, it enters the
+    row of fluid particle i with the hydrostatic extension ``P_i + rho_w g .
+    (r_j - r_i)``, so a surface particle beside a wall sees the continuation
+    of its own water column there. As unknowns, the wall particles level
+    with and above the water line (any with water in their support) solved to
+    50 - 75 Pa beside surface particles at P = 0 and pushed the corner
+    particles off the wall (still-water tank, dp = 0.01 m, 1 s: largest speed
+    0.020 m/s, RMS 0.0014 m/s; with the extension 0.0027 and 0.0003 m/s).
+    """
+    g_norm = jnp.sqrt(jnp.sum(gravity * gravity))
+    down = gravity / jnp.where(g_norm > 0, g_norm, 1.0)
+    height = jnp.sum(pairs.dx * down, axis=-1)  # (r_j - r_i) . up
+    threshold = jnp.where(g_norm > 0, 0.5 * dp, -jnp.inf)
+    wet = jnp.any(gather(fluid, pairs.idx) & (pairs.w > 0) & (height > threshold), axis=1)
+    return wall & ~wet
+
+
 def dummy_pressure(pressure, mirror, dummy, positions, density, gravity) -> jnp.ndarray:
     """Dummies take their wall particle's pressure plus ``rho_w g . (r_d - r_w)`` (hydrostatic part)."""
     offset = positions - positions[mirror]
@@ -206,25 +229,25 @@ def dummy_pressure(pressure, mirror, dummy, positions, density, gravity) -> jnp.
     return jnp.where(dummy, p_dummy, pressure)
 
 
-def pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy=None, dummy_offset=None) -> jnp.ndarray:
+def pressure_acceleration(pairs: Pairs, pressure, density, mass, extended=None, offset=None) -> jnp.ndarray:
     """``-(grad P / rho)_i = -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij`` ``[n, 2]``.
 
-    With ``dummy`` ``[n]`` and ``dummy_offset`` ``[n, c]``, a dummy neighbour j
-    enters row i with ``P_j = P_i + dummy_offset_ij``, the same extension the
+    With ``extended`` ``[n]`` and ``offset`` ``[n, c]``, an extended neighbour j (a dummy or a dry wall)
+    enters row i with ``P_j = P_i + offset_ij``, the same extension the
     PPE used (see :func:`solve_pressure`), so that the corrector applies the
     gradient of the pressure the solve computed.
     """
     p_over = pressure / density**2
     p_over_j = gather(p_over, pairs.idx)
-    if dummy is not None:
-        is_dummy = gather(dummy, pairs.idx)
-        rho_j = jnp.where(is_dummy, gather(density, pairs.idx), 1.0)
-        p_over_j = jnp.where(is_dummy, (pressure[:, None] + dummy_offset) / rho_j**2, p_over_j)
+    if extended is not None:
+        is_ext = gather(extended, pairs.idx)
+        rho_j = jnp.where(is_ext, gather(density, pairs.idx), 1.0)
+        p_over_j = jnp.where(is_ext, (pressure[:, None] + offset) / rho_j**2, p_over_j)
     s = p_over[:, None] + p_over_j
     return -mass * jnp.sum(s[..., None] * pairs.grad_w, axis=1)
 
 
-def pore_pressure_acceleration(pairs: Pairs, pressure, density, mass, water_density, dummy, dummy_offset):
+def pore_pressure_acceleration(pairs: Pairs, pressure, density, mass, water_density, extended, offset):
     """``-(grad P)_i / rho_w = -(1/rho_w) sum_j V_j (P_i + P_j) grad_i W_ij`` ``[n, 2]``, ``V_j = m_j / rho_j``.
 
     The pressure gradient of a porous scene (see step.corrector): the pore
@@ -240,17 +263,17 @@ def pore_pressure_acceleration(pairs: Pairs, pressure, density, mass, water_dens
     density: two large terms across the surface of the medium that cancel
     only as long as the distribution matches the porosity exactly (measured:
     the porous still-water tank blew up to 20 m/s within 10 steps).
-    Dummies enter with ``P_j = P_i + dummy_offset_ij`` as in :func:`pressure_acceleration`.
+    Dummies and dry walls enter with ``P_j = P_i + offset_ij`` as in :func:`pressure_acceleration`.
     """
     idx = pairs.idx
-    p_j = jnp.where(gather(dummy, idx), pressure[:, None] + dummy_offset, gather(pressure, idx))
+    p_j = jnp.where(gather(extended, idx), pressure[:, None] + offset, gather(pressure, idx))
     valid = idx < pressure.shape[0]
     volume = jnp.where(valid, mass / jnp.where(valid, gather(density, idx), 1.0), 0.0)
     s = volume * (pressure[:, None] + p_j) / water_density
     return -jnp.sum(s[..., None] * pairs.grad_w, axis=1)
 
 
-def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, dummy, dummy_offset, inertia=None):
+def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, extended, offset, inertia=None):
     """``-(B_i^-1 sum_j V_j (P_j - P_i) grad_i W_ij) / rho_i`` ``[n, 2]``, exact for linear P on any support.
 
     ``V_j = m_j / rho_j``; ``inertia`` replaces ``rho_i`` in the division (the
@@ -268,7 +291,7 @@ def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, du
     """
     idx = pairs.idx
     valid = idx < pressure.shape[0]
-    p_j = jnp.where(gather(dummy, idx), pressure[:, None] + dummy_offset, gather(pressure, idx))
+    p_j = jnp.where(gather(extended, idx), pressure[:, None] + offset, gather(pressure, idx))
     volume = jnp.where(valid, mass / jnp.where(valid, gather(density, idx), 1.0), 0.0)
     grad_w = pairs.grad_w
     b = jnp.einsum("nc,nca,ncb->nab", volume, grad_w, -pairs.dx)

@@ -23,6 +23,7 @@ from .physics.resistance import ergun_coefficients, implicit_drag
 from .physics.turbulence import sps_divergence, sps_stress_over_density, velocity_gradient
 from .physics.viscosity import laminar_viscosity, no_slip_factor
 from .pressure import (
+    dry_walls,
     dummy_pressure,
     laplacian_coefficients,
     pore_pressure_acceleration,
@@ -86,9 +87,10 @@ class PressureSystem(NamedTuple):
     """The PPE of one step, assembled at the intermediate positions r*.
 
     pairs: pair geometry at r*; coeff ``[n, c]`` Laplacian coefficients;
-    source ``[n]``; unknown ``[n]`` bool; surface ``[n]`` bool (Dirichlet
-    P = 0); offset ``[n, c]`` pressure of dummy neighbours relative to the row
-    particle.
+    source ``[n]``; unknown ``[n]`` bool; surface ``[n]`` bool (fluid with the
+    Dirichlet P = 0); extended ``[n]`` bool (dummies and dry walls, which enter
+    through the hydrostatic extension); offset ``[n, c]`` pressure of extended
+    neighbours relative to the row particle.
     """
 
     pairs: Pairs
@@ -96,6 +98,7 @@ class PressureSystem(NamedTuple):
     source: jnp.ndarray
     unknown: jnp.ndarray
     surface: jnp.ndarray
+    extended: jnp.ndarray
     offset: jnp.ndarray
 
 
@@ -186,9 +189,9 @@ def pressure_system(
         rho_star = rho * ratio
         div = pore_water_divergence(pairs, u_star, volume, local.porosity)
     div = div / local.gradient_factor
-    # Wall particles are unknowns while they see water; a dry wall particle has P = 0.
-    wet = jnp.any(gather(fluid, idx), axis=1)
-    surface = free_surface_mask(ratio, params.theta, fluid) | (particles.wall & ~wet)
+    # Wall particles are unknowns while water stands above them (dry_walls).
+    extended = dummy | dry_walls(pairs, fluid, particles.wall, params.gravity, params.dp)
+    surface = free_surface_mask(ratio, params.theta, fluid)
     # The support of a wall particle always reaches outside the fluid, so its
     # summation density is no measure of compression: walls use the divergence part only.
     gamma = jnp.where(fluid, params.gamma, 1.0)
@@ -201,10 +204,10 @@ def pressure_system(
         # which keeps the operator symmetric where l_i varies from particle to particle.
         coeff = laplacian_coefficients(pairs, rho, mass, h, params.density, local.porosity)
         source = source * local.laplacian_factor * local.porosity
-    # A dummy neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
+    # A dummy or dry-wall neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
     g_eff = gather(params.gravity - body_accel, idx)
-    offset = jnp.where(gather(dummy, idx), params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)
-    return PressureSystem(pairs, coeff, source, ~dummy & ~surface, surface, offset)
+    offset = jnp.where(gather(extended, idx), params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)
+    return PressureSystem(pairs, coeff, source, ~extended & ~surface, surface, extended, offset)
 
 
 def pressure_solve(
@@ -217,7 +220,7 @@ def pressure_solve(
         system.coeff,
         system.source,
         system.unknown,
-        dummy,
+        system.extended,
         system.offset,
         p0,
         params.ppe_tol,
@@ -263,14 +266,14 @@ def corrector(
     rho = local.density
     if porous:
         a_p = pore_pressure_acceleration(
-            system.pairs, p, rho, params.mass, params.density, particles.dummy, system.offset
+            system.pairs, p, rho, params.mass, params.density, system.extended, system.offset
         )
     else:
-        a_p = pressure_acceleration(system.pairs, p, rho, params.mass, particles.dummy, system.offset)
+        a_p = pressure_acceleration(system.pairs, p, rho, params.mass, system.extended, system.offset)
     a_p = a_p / local.gradient_factor[:, None]
     inertia = params.density if porous else None
     a_s, ok = renormalised_pressure_acceleration(
-        system.pairs, p, rho, params.mass, particles.dummy, system.offset, inertia
+        system.pairs, p, rho, params.mass, system.extended, system.offset, inertia
     )
     a_p = jnp.where((system.surface & ok)[:, None], a_s, a_p)
     u_new = jnp.where(fluid[:, None], u_star + dt * a_p, u_star)

@@ -8,6 +8,7 @@ from isph_jax.kernels import SUPPORT
 from isph_jax.neighbours import allocate, update
 from isph_jax.pairs import gather, pair_geometry
 from isph_jax.pressure import (
+    dry_walls,
     laplacian_coefficients,
     pressure_acceleration,
     solve_pressure,
@@ -104,3 +105,35 @@ def test_projection_removes_divergence_of_a_linear_field_on_a_lattice():
     np.testing.assert_allclose(acc[interior, 1], 9.81 * lattice_gradient_factor(1 / 1.2, "square"), rtol=1e-10)
     np.testing.assert_allclose(acc[interior, 0], 0.0, atol=1e-9)
     assert gather(p, idx).shape == idx.shape
+
+
+def test_dry_walls_are_the_wall_particles_without_water_standing_above_them():
+    """A wall column beside water 8 rows deep: rows up to one below the water's top row are wet, the rest dry.
+
+    Checked against the rule evaluated by brute force (a fluid particle within 2h more than dp/2 above
+    the wall particle, along -g), for gravity down, along +x (a channel driven along x: the rule follows
+    g) and zero (every wall particle with water in its support is wet).
+    """
+    dp, h = 0.01, 0.012
+    pos = square_lattice(14, dp)
+    wall = pos[:, 0] < 0.03
+    keep = wall | (pos[:, 1] < 0.08)  # water up to the row at z = 0.075, air above
+    pos, wall = pos[keep], wall[keep]
+    fluid = ~wall
+    spec = allocate(pos, SUPPORT * h, ((-0.02, 0.16), (-0.02, 0.16)))
+    idx, _, _ = update(jnp.asarray(pos), spec)
+    pairs = pair_geometry(jnp.asarray(pos), idx, h, None)
+    d = pos[None, :, :] - pos[:, None, :]  # r_j - r_i
+    near = np.sum(d * d, axis=-1) < (SUPPORT * h) ** 2
+    for gravity in ([0.0, -9.81], [9.81, 0.0], [0.0, 0.0]):
+        g = np.asarray(gravity)
+        up = -g / np.linalg.norm(g) if np.any(g) else np.zeros(2)
+        above = d @ up > (0.5 * dp if np.any(g) else -np.inf)
+        expected = wall & ~np.any(near & above & fluid[None, :], axis=1)
+        got = np.asarray(dry_walls(pairs, jnp.asarray(fluid), jnp.asarray(wall), jnp.asarray(g), dp))
+        np.testing.assert_array_equal(got, expected)
+    got = np.asarray(dry_walls(pairs, jnp.asarray(fluid), jnp.asarray(wall), jnp.asarray([0.0, -9.81]), dp))
+    beside = wall & (pos[:, 0] > 0.02)  # the wall column next to the water
+    z = pos[:, 1]
+    assert not got[beside & (z < 0.07)].any()  # submerged by at least a row
+    assert got[beside & (z > 0.07)].all()  # level with the top row of water, and above it

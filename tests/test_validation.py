@@ -93,17 +93,14 @@ def test_still_water_particles_stay_put(still_water, validation):
     assert x.min() > 0.0 and x.max() < length  # nothing through the side walls
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="known: the fastest particles are surface particles beside the side walls, where the free surface "
-    "meets the wall: measured 0.020 m/s (1.0 % of sqrt(g h0)) at 1 s, 0.010 - 0.023 m/s over the second, "
-    "while the RMS speed is 0.0014 m/s. Giving the wall particles at the water line P = 0 as well "
-    "(flagged like the fluid, or dry above the highest water beside them) was tried: it raised the RMS speed "
-    "at 1 s to 0.0022 - 0.0024 m/s and the largest to 0.027 - 0.031 m/s",
-)
 def test_still_water_max_speed(still_water, validation):
-    """The acceptance criterion: after 1 s the largest fluid speed is below 0.5 % of sqrt(g h0) (0.0099 m/s)."""
+    """The acceptance criterion: after 1 s the largest fluid speed is below 0.5 % of sqrt(g h0) (0.0099 m/s).
+
+    The fastest particles are where the free surface meets a side wall. Before the wall particles above
+    the water line entered through the hydrostatic extension (``pressure.dry_walls``) they were PPE
+    unknowns, held 50 - 75 Pa next to surface particles at P = 0, and pushed the corner particles off the
+    wall: 0.020 m/s at 1 s.
+    """
     scene, result = still_water
     last = result.frames[-1]
     fluid = last.kind == Kind.FLUID
@@ -115,7 +112,7 @@ def test_still_water_max_speed(still_water, validation):
         "still water, largest speed at 1 s",
         "",
         "max speed < 0.5 % sqrt(g h0)",
-        f"max speed {speed.max():.3f} m/s ({speed.max() / np.sqrt(G * h0):.2%} of sqrt(g h0))",
+        f"max speed {speed.max():.4f} m/s ({speed.max() / np.sqrt(G * h0):.2%} of sqrt(g h0))",
         speed.max() < limit,
         "0.5 %",
         scene.numerics.dp,
