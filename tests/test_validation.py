@@ -144,8 +144,8 @@ def dam_break():
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
-    reason="known: the simulated surge front runs 8-12 % ahead of the measurements at dp = a/20, and further "
-    "ahead at a/40 (10.6 % against Koshizuka & Oka, 13.9 / 12.1 % against Martin & Moyce): no resolution meets 5 %",
+    reason="known: the simulated surge front runs 8-11 % ahead of the measurements at dp = a/20 (ahead of all three "
+    "data sets, which differ among themselves by up to 10 %), and further ahead at a/40: no resolution meets 5 %",
 )
 @pytest.mark.parametrize(
     "reference", ["koshizuka_oka_1996.txt", "martin_moyce_1952_a2p25in.txt", "martin_moyce_1952_a1p125in.txt"]
