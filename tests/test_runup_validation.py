@@ -8,9 +8,9 @@ same cases and prints the full table. Paddle start, dp = 0.01 m (h0 / dp = 21).
 
 Tolerance: 15 % of the law. The laws themselves follow the laboratory runup to about 10 %
 (Synolakis 1987, Fig. 9 and 12; Li & Raichlen 2001), and at dp = 0.01 m the simulated runup is
-still changing with resolution: on the steep slope (H/h0 = 0.163) R/h0 is 0.366 / 0.444 / 0.402 at
-dp = 0.02 / 0.01 / 0.0075 m on the build of 2026-12-18 (benchmarks/runup_resolution.py), and a single
-run at dp = 0.01 m moves by 1.9 % when H/h0 changes by one part in 10^8.
+still changing with resolution: on the steep slope (H/h0 = 0.163) R/h0 is 0.378 / 0.429 / 0.418 at
+dp = 0.02 / 0.01 / 0.0075 m (benchmarks/runup_resolution.py, after the dry-wall change; 0.366 / 0.444 /
+0.402 before), and a single run at dp = 0.01 m moved by 1.9 % when H/h0 changed by one part in 10^8.
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=UNDER_RESOLVED.format(
-                "+18.2 % (R/h0 0.277 against 0.235) with the wall turned along the slope (2026-12-18; +16.2 % "
-                "on the staircase wall before). This runup is about six spacings high; a rounding-level change "
+                "+18.9 % (R/h0 0.279 against 0.235; +18.2 % before the dry-wall change, +16.2 % on the "
+                "staircase wall before that). This runup is about six spacings high; a rounding-level change "
                 "of a run has been seen to move R by 6 % (README, Known limitations)"
             ),
         ),
@@ -44,7 +44,10 @@ CASES = [
         marks=pytest.mark.xfail(
             strict=True,
             raises=AssertionError,
-            reason=UNDER_RESOLVED.format("-16.9 % (R/h0 0.632 against 0.761; -20.6 % on the staircase wall before)"),
+            reason=UNDER_RESOLVED.format(
+                "-17.9 % (R/h0 0.624 against 0.761; -16.9 % before the dry-wall change, -20.6 % on the "
+                "staircase wall before that)"
+            ),
         ),
     ),
     pytest.param(
