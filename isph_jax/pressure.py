@@ -10,8 +10,8 @@ with the SPH Laplacian (Shao & Lo 2003)
 Unknowns are fluid particles off the free surface and wall particles with
 water standing above them. Free-surface particles carry the Dirichlet value
 P = 0. Dry wall particles (:func:`dry_walls`) enter like the dummies below,
-through the hydrostatic extension. Dummy particles: PHYSICS.md gives them the pressure of their
-nearest wall particle. Tying a dummy to a wall unknown inside the operator
+through the hydrostatic extension. Dummy particles: PHYSICS.md gives them the
+pressure of their nearest wall particle. Tying a dummy to a wall unknown inside the operator
 couples fluid rows to wall unknowns without the transposed coupling, and CG
 needs a symmetric matrix. Two symmetric alternatives were tried: the wall
 pressure of the previous step (one step lagged) and the hydrostatic extension
@@ -132,10 +132,10 @@ def solve_pressure(
     """Solve ``lap(P)/rho = source`` for the ``unknown`` particles.
 
     coeff ``[n, c]`` from :func:`laplacian_coefficients`; source ``[n]``;
-    unknown ``[n]`` bool (fluid and wall particles off the free surface);
-    extended ``[n]`` bool (dummies and dry walls); offset ``[n, c]``: the pressure of such a
-    neighbour j relative to row particle i, ``P_j - P_i`` (the hydrostatic
-    extension ``rho_w g . (r_j - r_i)``, zero for non-dummies), which moves
+    unknown ``[n]`` bool (fluid off the free surface and wet walls);
+    extended ``[n]`` bool (dummies and dry walls); offset ``[n, c]``: the
+    pressure of such a neighbour j relative to row particle i, ``P_j - P_i``
+    (the hydrostatic extension ``rho_w g . (r_j - r_i)``, zero otherwise), which moves
     the extended terms of the Laplacian to the right-hand side; initial_pressure
     ``[n]``. Returns P on the unknowns and zero elsewhere, and the true
     relative residual.
@@ -232,8 +232,8 @@ def dummy_pressure(pressure, mirror, dummy, positions, density, gravity) -> jnp.
 def pressure_acceleration(pairs: Pairs, pressure, density, mass, extended=None, offset=None) -> jnp.ndarray:
     """``-(grad P / rho)_i = -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij`` ``[n, 2]``.
 
-    With ``extended`` ``[n]`` and ``offset`` ``[n, c]``, an extended neighbour j (a dummy or a dry wall)
-    enters row i with ``P_j = P_i + offset_ij``, the same extension the
+    With ``extended`` ``[n]`` and ``offset`` ``[n, c]``, an extended neighbour j
+    (a dummy or a dry wall) enters row i with ``P_j = P_i + offset_ij``, the same extension the
     PPE used (see :func:`solve_pressure`), so that the corrector applies the
     gradient of the pressure the solve computed.
     """
