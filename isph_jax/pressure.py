@@ -133,15 +133,16 @@ def solve_pressure(
 
     coeff ``[n, c]`` from :func:`laplacian_coefficients`; source ``[n]``;
     unknown ``[n]`` bool (fluid off the free surface and wet walls);
-    extended ``[n]`` bool (dummies and dry walls); offset ``[n, c]``: the
-    pressure of such a neighbour j relative to row particle i, ``P_j - P_i``
+    extended ``[n, c]`` bool: the pairs whose neighbour j enters row i through
+    the extension of P_i (dummies; dry walls in fluid rows); offset ``[n, c]``:
+    the pressure of such a neighbour relative to row particle i, ``P_j - P_i``
     (the hydrostatic extension ``rho_w g . (r_j - r_i)``, zero otherwise), which moves
     the extended terms of the Laplacian to the right-hand side; initial_pressure
     ``[n]``. Returns P on the unknowns and zero elsewhere, and the true
     relative residual.
     """
     idx = pairs.idx
-    coupling = jnp.where(gather(extended, idx), 0.0, coeff)  # dummies and dry walls are not in the operator
+    coupling = jnp.where(extended, 0.0, coeff)  # extended neighbours are not in the operator
     diag = jnp.sum(coupling, axis=1)
     diag = jnp.where(unknown & (diag > 0), diag, 1.0)
     mask = unknown.astype(coeff.dtype)
@@ -155,7 +156,8 @@ def solve_pressure(
     # operator is singular with the constants as null space; CG then converges
     # for the consistent part of the right-hand side, so its mean is removed
     # (the pressure level is arbitrary there).
-    closed = ~jnp.any(~unknown & ~extended)
+    dirichlet = (idx < unknown.shape[0]) & ~gather(unknown, idx) & ~extended
+    closed = ~jnp.any(unknown[:, None] & dirichlet)
     n_unknown = jnp.maximum(jnp.sum(mask), 1.0)
     rhs = jnp.where(closed & unknown, rhs - jnp.sum(rhs * mask) / n_unknown, rhs)
     # Warm start from the previous pressure without letting it into the derivative:
@@ -205,14 +207,22 @@ def dry_walls(pairs: Pairs, fluid, wall, gravity, dp) -> jnp.ndarray:
 
     A wall particle is wet when a fluid neighbour in its support stands more
     than dp/2 above it (along -g); without gravity, when it has any fluid
-    neighbour. A dry wall is not a PPE unknown: like a dummy, it enters the
+    neighbour. A dry wall is not a PPE unknown. Like a dummy, it enters the
     row of fluid particle i with the hydrostatic extension ``P_i + rho_w g .
     (r_j - r_i)``, so a surface particle beside a wall sees the continuation
-    of its own water column there. As unknowns, the wall particles level
-    with and above the water line (any with water in their support) solved to
-    50 - 75 Pa beside surface particles at P = 0 and pushed the corner
-    particles off the wall (still-water tank, dp = 0.01 m, 1 s: largest speed
-    0.020 m/s, RMS 0.0014 m/s; with the extension 0.0027 and 0.0003 m/s).
+    of its own water column there; in the row of a wet wall it is a Dirichlet
+    P = 0 (see step.pressure_system).
+
+    As unknowns, the wall particles level with and above the water line (any
+    with water in their support) solved to 50 - 75 Pa beside surface particles
+    at P = 0 and pushed the corner particles off the wall (still-water tank,
+    dp = 0.01 m, 1 s: largest speed 0.020 m/s, RMS 0.0014 m/s; with the dry
+    walls 0.0022 and 0.00024 m/s). Extended in the wall rows as well, dry
+    walls left the wet walls under the tip of a swash anchored only by fluid
+    at the edge of their support: on the mild slope (H/h0 = 0.28, dp = 0.01 m)
+    such walls solved to 0.1 - 1.9 MPa and threw a particle that came near
+    them out of the domain at 17 m/s (t = 4.86 s); with Dirichlet wall rows the
+    largest wall pressure over the same 0.3 s stayed below 2.7 kPa.
     """
     g_norm = jnp.sqrt(jnp.sum(gravity * gravity))
     down = gravity / jnp.where(g_norm > 0, g_norm, 1.0)
@@ -232,7 +242,7 @@ def dummy_pressure(pressure, mirror, dummy, positions, density, gravity) -> jnp.
 def pressure_acceleration(pairs: Pairs, pressure, density, mass, extended=None, offset=None) -> jnp.ndarray:
     """``-(grad P / rho)_i = -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij`` ``[n, 2]``.
 
-    With ``extended`` ``[n]`` and ``offset`` ``[n, c]``, an extended neighbour j
+    With ``extended`` ``[n, c]`` and ``offset`` ``[n, c]``, an extended neighbour j
     (a dummy or a dry wall) enters row i with ``P_j = P_i + offset_ij``, the same extension the
     PPE used (see :func:`solve_pressure`), so that the corrector applies the
     gradient of the pressure the solve computed.
@@ -240,9 +250,8 @@ def pressure_acceleration(pairs: Pairs, pressure, density, mass, extended=None, 
     p_over = pressure / density**2
     p_over_j = gather(p_over, pairs.idx)
     if extended is not None:
-        is_ext = gather(extended, pairs.idx)
-        rho_j = jnp.where(is_ext, gather(density, pairs.idx), 1.0)
-        p_over_j = jnp.where(is_ext, (pressure[:, None] + offset) / rho_j**2, p_over_j)
+        rho_j = jnp.where(extended, gather(density, pairs.idx), 1.0)
+        p_over_j = jnp.where(extended, (pressure[:, None] + offset) / rho_j**2, p_over_j)
     s = p_over[:, None] + p_over_j
     return -mass * jnp.sum(s[..., None] * pairs.grad_w, axis=1)
 
@@ -266,7 +275,7 @@ def pore_pressure_acceleration(pairs: Pairs, pressure, density, mass, water_dens
     Dummies and dry walls enter with ``P_j = P_i + offset_ij`` as in :func:`pressure_acceleration`.
     """
     idx = pairs.idx
-    p_j = jnp.where(gather(extended, idx), pressure[:, None] + offset, gather(pressure, idx))
+    p_j = jnp.where(extended, pressure[:, None] + offset, gather(pressure, idx))
     valid = idx < pressure.shape[0]
     volume = jnp.where(valid, mass / jnp.where(valid, gather(density, idx), 1.0), 0.0)
     s = volume * (pressure[:, None] + p_j) / water_density
@@ -291,7 +300,7 @@ def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, ex
     """
     idx = pairs.idx
     valid = idx < pressure.shape[0]
-    p_j = jnp.where(gather(extended, idx), pressure[:, None] + offset, gather(pressure, idx))
+    p_j = jnp.where(extended, pressure[:, None] + offset, gather(pressure, idx))
     volume = jnp.where(valid, mass / jnp.where(valid, gather(density, idx), 1.0), 0.0)
     grad_w = pairs.grad_w
     b = jnp.einsum("nc,nca,ncb->nab", volume, grad_w, -pairs.dx)

@@ -88,9 +88,10 @@ class PressureSystem(NamedTuple):
 
     pairs: pair geometry at r*; coeff ``[n, c]`` Laplacian coefficients;
     source ``[n]``; unknown ``[n]`` bool; surface ``[n]`` bool (fluid with the
-    Dirichlet P = 0); extended ``[n]`` bool (dummies and dry walls, which enter
-    through the hydrostatic extension); offset ``[n, c]`` pressure of extended
-    neighbours relative to the row particle.
+    Dirichlet P = 0); extended ``[n, c]`` bool: the pairs whose neighbour enters
+    through the hydrostatic extension of the row's pressure (dummies in every row,
+    dry walls in fluid rows); offset ``[n, c]`` pressure of an extended neighbour
+    relative to the row particle.
     """
 
     pairs: Pairs
@@ -189,8 +190,11 @@ def pressure_system(
         rho_star = rho * ratio
         div = pore_water_divergence(pairs, u_star, volume, local.porosity)
     div = div / local.gradient_factor
-    # Wall particles are unknowns while water stands above them (dry_walls).
-    extended = dummy | dry_walls(pairs, fluid, particles.wall, params.gravity, params.dp)
+    # Wall particles are unknowns while water stands above them (dry_walls). A dry wall
+    # continues a fluid row's own pressure hydrostatically, like a dummy; in a wall row it
+    # is a Dirichlet P = 0, which anchors the wet walls at the edge of the water.
+    dry = dry_walls(pairs, fluid, particles.wall, params.gravity, params.dp)
+    extended = gather(dummy, idx) | (gather(dry, idx) & fluid[:, None])
     surface = free_surface_mask(ratio, params.theta, fluid)
     # The support of a wall particle always reaches outside the fluid, so its
     # summation density is no measure of compression: walls use the divergence part only.
@@ -204,10 +208,10 @@ def pressure_system(
         # which keeps the operator symmetric where l_i varies from particle to particle.
         coeff = laplacian_coefficients(pairs, rho, mass, h, params.density, local.porosity)
         source = source * local.laplacian_factor * local.porosity
-    # A dummy or dry-wall neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
+    # An extended neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
     g_eff = gather(params.gravity - body_accel, idx)
-    offset = jnp.where(gather(extended, idx), params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)
-    return PressureSystem(pairs, coeff, source, ~extended & ~surface, surface, extended, offset)
+    offset = jnp.where(extended, params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)
+    return PressureSystem(pairs, coeff, source, ~dummy & ~dry & ~surface, surface, extended, offset)
 
 
 def pressure_solve(

@@ -63,7 +63,7 @@ def test_cg_solution_matches_dense_solve_and_reports_true_residual(validation):
     n = len(pos)
     source = jnp.asarray(rng.normal(size=n) * 1e3)
     offset = jnp.zeros_like(coeff)
-    sol = solve_pressure(pairs, coeff, source, unknown, dummy, offset, jnp.zeros(n), 1e-10, 2000)
+    sol = solve_pressure(pairs, coeff, source, unknown, gather(dummy, pairs.idx), offset, jnp.zeros(n), 1e-10, 2000)
     A, keep = _dense(pairs, coeff, unknown)
     p_dense = np.linalg.solve(A, -np.asarray(source)[keep])
     gap = np.abs(np.asarray(sol.pressure)[keep] - p_dense).max() / np.abs(p_dense).max()
@@ -80,7 +80,7 @@ def test_cg_solution_matches_dense_solve_and_reports_true_residual(validation):
     assert float(sol.residual) < 1e-9
     assert np.all(np.asarray(sol.pressure)[~np.asarray(unknown)] == 0.0)
     # An iteration cap far too small is reported honestly as a large residual.
-    capped = solve_pressure(pairs, coeff, source, unknown, dummy, offset, jnp.zeros(n), 1e-10, 2)
+    capped = solve_pressure(pairs, coeff, source, unknown, gather(dummy, pairs.idx), offset, jnp.zeros(n), 1e-10, 2)
     assert float(capped.residual) > 1e-3
 
 

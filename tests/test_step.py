@@ -53,3 +53,48 @@ def test_forward_derivative_matches_central_difference():
     # Central differences with eps = 1e-3 nu: truncation O(eps^2) ~ 1e-6 relative; each CG solve is
     # converged to 1e-6, which bounds both sides' noise. Measured agreement: 2.6e-6; bar: 1e-4.
     np.testing.assert_allclose(float(tangent), float(fd), rtol=1e-4)
+
+
+def test_dry_walls_continue_fluid_rows_and_anchor_wall_rows():
+    """Dam-break column at rest: which neighbours enter a PPE row through the hydrostatic extension.
+
+    Dummies do in every row; a dry wall (the floor ahead of the column, the wall above the water) does in
+    a fluid row and is a Dirichlet P = 0 in a wall row. The Dirichlet wall rows keep every connected
+    block of unknowns tied to a known value: a block tied only through extended neighbours is a pure
+    Neumann problem, and on the mild slope (dp = 0.01 m) the wet walls under a swash tip, tied only by
+    fluid at the edge of their support, solved to MPa and threw a particle out of the domain.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from isph_jax.neighbours import update
+    from isph_jax.physics.porosity import local_medium
+    from isph_jax.pressure import dry_walls
+    from isph_jax.step import pressure_system
+
+    sim, _ = _small()
+    p, params, st = sim.particles, sim.params, sim.state
+    idx, _, _ = update(st.position, sim.config.neighbours)
+    local = local_medium(None, st.position, params, None, p.fluid)
+    dt = jnp.asarray(2.5e-4)
+    u_star = jnp.where(p.fluid[:, None], dt * params.gravity, 0.0)
+    system = pressure_system(sim.config, st.position, u_star, idx, local, p, params, dt, jnp.zeros_like(st.position))
+    n = len(p.kind)
+    fluid, wall, dummy = (np.asarray(a) for a in (p.fluid, p.wall, p.dummy))
+    dry = np.asarray(dry_walls(system.pairs, p.fluid, p.wall, params.gravity, params.dp))
+    assert dry.any() and (wall & ~dry).any()
+    idx, ext = np.asarray(idx), np.asarray(system.extended)
+    valid = idx < n
+    j = np.where(valid, idx, 0)
+    expected = valid & (dummy[j] | (dry[j] & fluid[:, None]))
+    np.testing.assert_array_equal(ext, expected)
+    assert (valid & dry[j] & wall[:, None] & ~ext).any()  # wall rows with a Dirichlet dry neighbour exist
+    unknown = np.asarray(system.unknown)
+    np.testing.assert_array_equal(unknown, ~dummy & ~dry & ~np.asarray(system.surface))
+    # No block of unknowns without a Dirichlet coupling.
+    rows = np.broadcast_to(np.arange(n)[:, None], idx.shape)
+    coupled = valid & (np.asarray(system.coeff) != 0) & ~ext
+    both = coupled & unknown[:, None] & unknown[j]
+    _, label = connected_components(coo_matrix((np.ones(both.sum()), (rows[both], j[both])), shape=(n, n)))
+    anchor = coupled & unknown[:, None] & ~unknown[j]
+    assert set(label[unknown]) <= set(label[rows[anchor]])

@@ -213,7 +213,7 @@ def relax_interfaces(
     import optax
 
     from .. import neighbours
-    from ..pairs import pair_geometry
+    from ..pairs import gather, pair_geometry
     from ..pressure import pore_pressure_acceleration, renormalised_pressure_acceleration
     from .free_surface import porous_surface_ratio
 
@@ -234,8 +234,9 @@ def relax_interfaces(
         p = pressure + params.density * jnp.sum((r - start) * params.gravity, axis=-1)
         offset = -params.density * jnp.sum(pairs.dx * params.gravity, axis=-1)
         args = (pairs, p, local.density, params.mass)
-        a = pore_pressure_acceleration(*args, params.density, ~fluid, offset) / local.gradient_factor[:, None]
-        exact, ok = renormalised_pressure_acceleration(*args, ~fluid, offset, params.density)
+        boundary = gather(~fluid, idx)
+        a = pore_pressure_acceleration(*args, params.density, boundary, offset) / local.gradient_factor[:, None]
+        exact, ok = renormalised_pressure_acceleration(*args, boundary, offset, params.density)
         imbalance = jnp.where(ok, jnp.sum((a - exact) ** 2, axis=-1), 0.0) / g2
         other = (idx < r.shape[0]) & (idx != jnp.arange(r.shape[0])[:, None])
         d2 = jnp.where(other, pairs.r2, 1.0)
