@@ -22,20 +22,7 @@ from isph_jax.runup import LAW_NAMES
 
 UNDER_RESOLVED = "runup not converged at dp = 0.01 m; measured {} against the law (benchmarks/runup_laws.py)"
 CASES = [
-    pytest.param(
-        "steep-solid",
-        0.1,
-        "li_raichlen",
-        marks=pytest.mark.xfail(
-            strict=True,
-            raises=AssertionError,
-            reason=UNDER_RESOLVED.format(
-                "+18.9 % (R/h0 0.279 against 0.235; +18.2 % before the dry-wall change, +16.2 % on the "
-                "staircase wall before that). This runup is about six spacings high; a rounding-level change "
-                "of a run has been seen to move R by 6 % (README, Known limitations)"
-            ),
-        ),
-    ),
+    ("steep-solid", 0.1, "li_raichlen"),
     ("steep-solid", 0.163, "li_raichlen"),
     pytest.param(
         "steep-solid",
@@ -45,8 +32,8 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=UNDER_RESOLVED.format(
-                "-17.9 % (R/h0 0.624 against 0.761; -16.9 % before the dry-wall change, -20.6 % on the "
-                "staircase wall before that)"
+                "-18.8 % (R/h0 0.618 against 0.761; -17.9 % before the dry walls became Dirichlet in wall rows, "
+                "-16.9 % before the dry-wall change, -20.6 % on the staircase wall before that)"
             ),
         ),
     ),
@@ -68,9 +55,10 @@ CASES = [
         marks=pytest.mark.xfail(
             strict=True,
             raises=(AssertionError, isph.SimulationError),  # the run stopped last time
-            reason="since the dry-wall change (2026-12-18) the run stops at 4.99 s: a particle at x = 5.64 m "
-            "left the top of the domain at 17 m/s; before it, it ran to 10 s with -20.0 % (R/h0 0.423 against "
-            "0.529; -53 % on the staircase wall before that)",
+            reason="the run stops before 10 s: with dry walls extended in every row (2026-12-18) at 4.99 s (a "
+            "particle thrown out at 17 m/s by MPa wall pressures under the swash tip); with dry walls Dirichlet in "
+            "wall rows it still stops (where and why not yet recorded; 2,843 s); before the dry-wall change it ran to 10 s "
+            "with -20.0 % (R/h0 0.423 against 0.529; -53 % on the staircase wall before that)",
         ),
     ),
 ]
