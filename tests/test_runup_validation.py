@@ -57,7 +57,8 @@ CASES = [
             raises=(AssertionError, isph.SimulationError),  # the run stopped last time
             reason="the run stops before 10 s: with dry walls extended in every row (2026-12-18) at 4.99 s (a "
             "particle thrown out at 17 m/s by MPa wall pressures under the swash tip); with dry walls Dirichlet in "
-            "wall rows it still stops (where and why not yet recorded; 2,843 s); before the dry-wall change it ran to 10 s "
+            "wall rows it reaches its runup maximum (R/h0 0.413 at 7.92 s, -21.8 %) and stops at 9.20 s in the backwash: "
+            "three fluid particles 0.3 - 0.4 dp apart make a 60 kPa spike and one leaves at 11 m/s; before the dry-wall change it ran to 10 s "
             "with -20.0 % (R/h0 0.423 against 0.529; -53 % on the staircase wall before that)",
         ),
     ),
