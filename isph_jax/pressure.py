@@ -9,8 +9,9 @@ with the SPH Laplacian (Shao & Lo 2003)
 
 Unknowns are fluid particles off the free surface and wall particles with
 water standing above them. Free-surface particles carry the Dirichlet value
-P = 0. Dry wall particles (:func:`dry_walls`) enter like the dummies below,
-through the hydrostatic extension. Dummy particles: PHYSICS.md gives them the
+P = 0. Dry wall particles (:func:`dry_walls`) enter fluid rows like the dummies
+below, through the hydrostatic extension, and are a Dirichlet P = 0 in wall
+rows. Dummy particles: PHYSICS.md gives them the
 pressure of their nearest wall particle. Tying a dummy to a wall unknown inside the operator
 couples fluid rows to wall unknowns without the transposed coupling, and CG
 needs a symmetric matrix. Two symmetric alternatives were tried: the wall

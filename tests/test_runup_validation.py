@@ -9,8 +9,9 @@ same cases and prints the full table. Paddle start, dp = 0.01 m (h0 / dp = 21).
 Tolerance: 15 % of the law. The laws themselves follow the laboratory runup to about 10 %
 (Synolakis 1987, Fig. 9 and 12; Li & Raichlen 2001), and at dp = 0.01 m the simulated runup is
 still changing with resolution: on the steep slope (H/h0 = 0.163) R/h0 is 0.378 / 0.429 / 0.418 at
-dp = 0.02 / 0.01 / 0.0075 m (benchmarks/runup_resolution.py, after the dry-wall change; 0.366 / 0.444 /
-0.402 before), and a single run at dp = 0.01 m moved by 1.9 % when H/h0 changed by one part in 10^8.
+dp = 0.02 / 0.01 / 0.0075 m (benchmarks/runup_resolution.py, with dry walls extended in every row;
+0.366 / 0.444 / 0.402 before the dry-wall change; 0.377 and 0.423 at dp = 0.02 / 0.01 m on the current
+build), and a single run at dp = 0.01 m moved by 1.9 % when H/h0 changed by one part in 10^8.
 """
 
 from __future__ import annotations
