@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from . import neighbours, wavemaker
 from .neighbours import NeighbourSpec
 from .pairs import Pairs, gather, pair_geometry
-from .physics.free_surface import free_surface_mask, porous_surface_ratio, surface_density_ratio
+from .physics.free_surface import free_surface_mask, porous_surface_ratio, position_divergence, surface_density_ratio
 from .physics.porosity import Local, local_medium
 from .physics.resistance import ergun_coefficients, implicit_drag
 from .physics.turbulence import sps_divergence, sps_stress_over_density, velocity_gradient
@@ -181,6 +181,7 @@ def pressure_system(
     if config.porous is None:
         rho_star = summation_density(pairs, mass, local.lattice_sum)
         ratio = surface_density_ratio(pairs, params.dp, local.lattice_sum)
+        volume = mass / rho
         div = velocity_divergence(pairs, u_star, rho, mass)
     else:
         # Every neighbour weighted by its apparent volume (see porous_surface_ratio):
@@ -195,7 +196,8 @@ def pressure_system(
     # is a Dirichlet P = 0, which anchors the wet walls at the edge of the water.
     dry = dry_walls(pairs, fluid, particles.wall, params.gravity, params.dp)
     extended = gather(dummy, idx) | (gather(dry, idx) & fluid[:, None])
-    surface = free_surface_mask(ratio, params.theta, fluid)
+    spread = position_divergence(pairs, volume, local.gradient_factor)
+    surface = free_surface_mask(ratio, params.theta, fluid, spread, params.spread_threshold)
     # The support of a wall particle always reaches outside the fluid, so its
     # summation density is no measure of compression: walls use the divergence part only.
     gamma = jnp.where(fluid, params.gamma, 1.0)

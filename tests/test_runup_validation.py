@@ -44,25 +44,16 @@ CASES = [
         "synolakis_breaking",
         marks=pytest.mark.xfail(
             strict=True,
-            raises=(AssertionError, isph.SimulationError),  # the run stopped last time
-            reason="on 2026-12-18 the run stopped at 7.83 s: a particle from the swash zone left the domain at "
-            "14 m/s (R/h0 0.303 up to then, -28 % against 0.419); -52 % on the staircase wall before",
+            raises=AssertionError,
+            reason=UNDER_RESOLVED.format(
+                "-23.9 % (R/h0 0.319 against 0.419, 2026-12-18, with the spread test of the free surface; before "
+                "it the run stopped at 7.83 s when a particle from the swash zone left the domain at 14 m/s)"
+            ),
         ),
     ),
-    pytest.param(
-        "mild-solid",
-        0.28,
-        "synolakis_breaking",
-        marks=pytest.mark.xfail(
-            strict=True,
-            raises=(AssertionError, isph.SimulationError),  # the run stopped last time
-            reason="the run stops before 10 s: with dry walls extended in every row (2026-12-18) at 4.99 s (a "
-            "particle thrown out at 17 m/s by MPa wall pressures under the swash tip); with dry walls Dirichlet in "
-            "wall rows it reaches its runup maximum (R/h0 0.413 at 7.92 s, -21.8 %) and stops at 9.20 s in the backwash: "
-            "three fluid particles 0.3 - 0.4 dp apart make a 60 kPa spike and one leaves at 11 m/s; before the dry-wall change it ran to 10 s "
-            "with -20.0 % (R/h0 0.423 against 0.529; -53 % on the staircase wall before that)",
-        ),
-    ),
+    # -14.4 % (R/h0 0.452 against 0.529) on 2026-12-18, the first run to reach 10 s on the current wall rule:
+    # before the spread test of the free surface it stopped at 9.20 s (a clump of three backwash particles).
+    ("mild-solid", 0.28, "synolakis_breaking"),
 ]
 T_END = {"steep-solid": 4.5, "mild-solid": 10.0}
 

@@ -144,7 +144,7 @@ def dam_break():
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
-    reason="known: the simulated surge front runs 9-12 % ahead of the measurements at dp = a/20 (ahead of all three "
+    reason="known: the simulated surge front runs 9-11 % ahead of the measurements at dp = a/20 (ahead of all three "
     "data sets, which differ among themselves by up to 10 %), and further ahead at a/40: no resolution meets 5 %",
 )
 @pytest.mark.parametrize(

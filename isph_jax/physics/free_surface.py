@@ -38,6 +38,30 @@ def porous_surface_ratio(pairs: Pairs, volume, lattice_sum) -> jnp.ndarray:
     return jnp.sum(gather(volume, pairs.idx) * pairs.w, axis=1) / lattice_sum
 
 
-def free_surface_mask(ratio, theta, candidates) -> jnp.ndarray:
-    """Particles with ``ratio < theta`` among ``candidates`` ``[n]`` bool."""
-    return candidates & (ratio < theta)
+def position_divergence(pairs: Pairs, volume, gradient_factor) -> jnp.ndarray:
+    """``div r_i = sum_j V_j (r_j - r_i) . grad_i W_ij`` ``[n]``, divided by its lattice factor.
+
+    2 (the dimension) for a full, undisturbed support, about 1.3 for a particle
+    in the top row of a flat free surface (measured on the hexagonal lattice at
+    h = 1.2 dp), and small for a particle whose neighbours sit in a small part of
+    its support, however many there are: unlike the summation density it does
+    not grow when particles clump, because a neighbour at distance r counts
+    with r |dW/dr|, which vanishes as r -> 0. ``volume`` ``[n]``: V_j [m^2].
+    """
+    return -jnp.sum(gather(volume, pairs.idx) * pairs.f * pairs.r2, axis=1) / gradient_factor
+
+
+def free_surface_mask(ratio, theta, candidates, spread=None, spread_threshold=0.0) -> jnp.ndarray:
+    """Particles with ``ratio < theta`` among ``candidates`` ``[n]`` bool.
+
+    With ``spread`` (:func:`position_divergence`), also those with ``spread <
+    spread_threshold``: a clump of a few particles in a spray or a thin
+    backwash sheet has a summation density above theta (two particles 0.3 dp
+    apart count almost twice) and would otherwise be solved as interior water
+    with a nearly empty support, whose few PPE coefficients turn the
+    compression into a pressure spike.
+    """
+    surface = ratio < theta
+    if spread is not None:
+        surface = surface | (spread < spread_threshold)
+    return candidates & surface

@@ -182,6 +182,15 @@ COMMON_FIELDS: Mapping[str, tuple[Field, ...]] = MappingProxyType(
             ),
             Field("gamma", "float", 0.97, "hybrid PPE source weight", bounds=Range(0, 1)),
             Field("theta", "float", 0.97, "free-surface detection threshold", bounds=Range(0.8, 1.0, hi_open=True)),
+            Field(
+                "spread_threshold",
+                "float",
+                1.0,
+                "a fluid particle whose support's spread div r (2 in full water, about 1.3 in the top row of a "
+                "flat surface) is below this is also free surface, whatever its density: a clumped droplet "
+                "(see physics.free_surface.position_divergence); 0 = density criterion only",
+                bounds=Range(0, 2),
+            ),
             Field("cfl", "float", 0.2, "CFL (advective) time-step factor", bounds=UNIT_OPEN_CLOSED),
             Field("force_factor", "float", 0.25, "body-force time-step factor", bounds=UNIT_OPEN_CLOSED),
             Field("viscous_factor", "float", 0.125, "viscous time-step factor", bounds=UNIT_OPEN_CLOSED),

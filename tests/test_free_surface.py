@@ -1,0 +1,92 @@
+"""Free-surface detection (physics.free_surface): the density ratio of section 6 and the spread of a support."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import isph_jax as isph
+from isph_jax import neighbours
+from isph_jax.kernels import lattice_gradient_factor, lattice_kernel_sum, lattice_offsets
+from isph_jax.pairs import pair_geometry
+from isph_jax.physics.free_surface import free_surface_mask, position_divergence, surface_density_ratio
+from isph_jax.simulate import prepare
+
+DP = 0.01
+H = 1.2 * DP
+FACTOR = lattice_gradient_factor(DP / H, "hexagonal")
+LATTICE_SUM = lattice_kernel_sum(DP / H, "hexagonal")
+
+
+def _pairs(pos):
+    """Dense all-within-2h neighbour list (brute force, self included) and its pair geometry."""
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    close = d < 2 * H
+    idx = np.full((len(pos), int(close.sum(axis=1).max())), len(pos), np.int32)
+    for i, row in enumerate(close):
+        js = np.flatnonzero(row)
+        idx[i, : len(js)] = js
+    return pair_geometry(jnp.asarray(pos), jnp.asarray(idx), H, None)
+
+
+def _spread(pos):
+    return np.asarray(position_divergence(_pairs(pos), jnp.full(len(pos), DP**2), FACTOR))
+
+
+def test_spread_is_two_in_full_water_and_above_one_on_a_flat_surface():
+    pos = lattice_offsets("hexagonal", 10) * DP
+    pos = pos[pos[:, 1] <= 1e-12]  # the lower half plane: a flat free surface at z = 0
+    spread = _spread(pos)
+    r = np.abs(pos[:, 0])
+    deep = (pos[:, 1] < -2.5 * H) & (pos[:, 1] > pos[:, 1].min() + 2.5 * H) & (r < pos[:, 0].max() - 2.5 * H)
+    # div r = 2 factor on the undisturbed lattice by definition of the lattice gradient factor.
+    np.testing.assert_allclose(spread[deep], 2.0, rtol=1e-9)
+    top = (pos[:, 1] > -1e-12) & (r < pos[:, 0].max() - 2.5 * H)
+    # Half a support, less the row itself: between 1 (half of 2) and 2; measured 1.28.
+    assert np.all((spread[top] > 1.0) & (spread[top] < 1.5))
+
+
+def test_a_clumped_droplet_is_surface_although_its_density_is_high():
+    """Four particles, two of them 0.3 dp apart, in the air: the density ratio reads compression, the spread does not."""
+    pos = np.array([[0.0, 0.0], [0.3 * DP, 0.0], [0.6 * DP, 0.6 * DP], [-0.2 * DP, 0.7 * DP]])
+    pairs = _pairs(pos)
+    ratio = np.asarray(surface_density_ratio(pairs, DP, LATTICE_SUM))
+    spread = _spread(pos)
+    theta = 0.97
+    assert np.all(ratio[:2] > theta)  # section 6 alone would solve the pair as compressed interior water
+    assert np.all(spread < 1.0)
+    fluid = jnp.ones(len(pos), bool)
+    np.testing.assert_array_equal(free_surface_mask(jnp.asarray(ratio), theta, fluid), ratio < theta)
+    assert np.all(free_surface_mask(jnp.asarray(ratio), theta, fluid, jnp.asarray(spread), 1.0))
+
+
+def test_the_spread_criterion_adds_no_particle_in_water_at_rest():
+    """Built scenes at rest: the default threshold (1.0) flags exactly the particles the density ratio flags."""
+    for name in ("still-water", "steep-solid", "porous-still-water"):
+        sim = prepare(isph.load_scene(name))
+        p = sim.params
+        r = sim.state.position
+        idx, _, _ = neighbours.update(r, sim.config.neighbours)
+        pairs = pair_geometry(r, idx, p.h, sim.config.neighbours.periodic_length)
+        if sim.particles.medium is None:
+            ratio = surface_density_ratio(pairs, p.dp, p.lattice_sum)
+            volume = jnp.full(r.shape[0], p.dp**2)
+            factor = p.gradient_factor
+        else:
+            from isph_jax.physics.free_surface import porous_surface_ratio
+            from isph_jax.physics.porosity import local_medium
+
+            local = local_medium(sim.particles.medium, r, p, None, sim.particles.fluid)
+            volume = p.mass / local.density
+            ratio = porous_surface_ratio(pairs, volume, local.lattice_sum)
+            factor = local.gradient_factor
+        spread = position_divergence(pairs, volume, factor)
+        fluid = sim.particles.fluid
+        by_density = free_surface_mask(ratio, p.theta, fluid)
+        both = free_surface_mask(ratio, p.theta, fluid, spread, p.spread_threshold)
+        assert int(jnp.sum(by_density)) > 0, name
+        np.testing.assert_array_equal(np.asarray(both), np.asarray(by_density), err_msg=name)
+
+
+def test_scene_rejects_a_spread_threshold_out_of_range():
+    with pytest.raises(isph.SceneError, match=r"numerics\.spread_threshold = 2\.5: must be in \[0, 2\]"):
+        isph.load_scene("dam-break", spread_threshold=2.5)
