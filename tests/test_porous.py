@@ -497,3 +497,31 @@ def test_gaps_are_filled_below_the_water_and_not_before_a_free_face():
     dummy = grown.kind == Kind.DUMMY
     assert np.all(grown.kind[grown.mirror[dummy]] == Kind.WALL)
     np.testing.assert_array_equal(grown.position[grown.kind != Kind.FLUID], layout.position[layout.kind != Kind.FLUID])
+
+
+@pytest.mark.slow
+def test_porous_still_water_is_hydrostatic_at_half_the_spacing(validation):
+    """Section 10 at dp = 0.005 m (about 11 minutes on two cores): within 2 % RMS inside and outside the block.
+
+    The error at dp = 0.01 m (the strict xfail above) is mostly the Dirichlet P = 0 at the surface
+    particles' centres, half a row below the water line: an offset of first order in dp, so halving dp
+    should about halve it.
+    """
+    scene = isph.load_scene("porous-still-water", dp=0.005)
+    result = isph.run(scene)
+    assert result.summary["status"] == "ok"
+    g = scene.geometry
+    rms_in, rms_out = _rms_inside_outside(
+        result.frames[-1], g.water_depth, g.block_start, g.block_start + g.block_width
+    )
+    validation(
+        "porous-still-water-pressure-fine",
+        f"porous still water (block through the surface, Kp = {permeability_of(scene):.3g}), 1 s",
+        "",
+        "rho g (h0 - z) within 2 % RMS",
+        f"RMS {rms_in:.1%} inside, {rms_out:.1%} outside (drag weight {scene.porous.drag_weight})",
+        rms_in < 0.02 and rms_out < 0.02,
+        "2 %",
+        scene.numerics.dp,
+    )
+    assert rms_in < 0.02 and rms_out < 0.02

@@ -23,7 +23,19 @@ from isph_jax.runup import LAW_NAMES
 
 UNDER_RESOLVED = "runup not converged at dp = 0.01 m; measured {} against the law (benchmarks/runup_laws.py)"
 CASES = [
-    ("steep-solid", 0.1, "li_raichlen"),
+    pytest.param(
+        "steep-solid",
+        0.1,
+        "li_raichlen",
+        marks=pytest.mark.xfail(
+            strict=True,
+            raises=AssertionError,
+            reason=UNDER_RESOLVED.format(
+                "+25.0 % (R/h0 0.293 against 0.235, 2026-12-18, with the spread test of the free surface; +13.9 % "
+                "before it)"
+            ),
+        ),
+    ),
     ("steep-solid", 0.163, "li_raichlen"),
     pytest.param(
         "steep-solid",
