@@ -516,7 +516,7 @@ def test_porous_still_water_is_hydrostatic_at_half_the_spacing(validation):
     )
     validation(
         "porous-still-water-pressure-fine",
-        f"porous still water (block through the surface, Kp = {permeability_of(scene):.3g}), 1 s",
+        f"porous still water at half the spacing (block through the surface, Kp = {permeability_of(scene):.3g}), 1 s",
         "",
         "rho g (h0 - z) within 2 % RMS",
         f"RMS {rms_in:.1%} inside, {rms_out:.1%} outside (drag weight {scene.porous.drag_weight})",
