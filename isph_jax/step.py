@@ -197,7 +197,7 @@ def pressure_system(
     dry = dry_walls(pairs, fluid, particles.wall, params.gravity, params.dp)
     extended = gather(dummy, idx) | (gather(dry, idx) & fluid[:, None])
     spread = position_divergence(pairs, volume, local.gradient_factor)
-    surface = free_surface_mask(ratio, params.theta, fluid, spread, params.spread_threshold)
+    surface = free_surface_mask(ratio, params.theta, spread, params.spread_threshold, fluid)
     # The support of a wall particle always reaches outside the fluid, so its
     # summation density is no measure of compression: walls use the divergence part only.
     gamma = jnp.where(fluid, params.gamma, 1.0)

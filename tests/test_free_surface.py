@@ -1,5 +1,6 @@
 """Free-surface detection (physics.free_surface): the density ratio of section 6 and the spread of a support."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -9,7 +10,9 @@ from isph_jax import neighbours
 from isph_jax.kernels import lattice_gradient_factor, lattice_kernel_sum, lattice_offsets
 from isph_jax.pairs import pair_geometry
 from isph_jax.physics.free_surface import free_surface_mask, position_divergence, surface_density_ratio
+from isph_jax.physics.porosity import local_medium
 from isph_jax.simulate import prepare
+from isph_jax.step import pressure_system
 
 DP = 0.01
 H = 1.2 * DP
@@ -55,36 +58,30 @@ def test_a_clumped_droplet_is_surface_although_its_density_is_high():
     assert np.all(ratio[:2] > theta)  # section 6 alone would solve the pair as compressed interior water
     assert np.all(spread < 1.0)
     fluid = jnp.ones(len(pos), bool)
-    np.testing.assert_array_equal(free_surface_mask(jnp.asarray(ratio), theta, fluid), ratio < theta)
-    assert np.all(free_surface_mask(jnp.asarray(ratio), theta, fluid, jnp.asarray(spread), 1.0))
+    ratio, spread = jnp.asarray(ratio), jnp.asarray(spread)
+    np.testing.assert_array_equal(free_surface_mask(ratio, theta, spread, 0.0, fluid), ratio < theta)
+    assert np.all(free_surface_mask(ratio, theta, spread, 1.0, fluid))
 
 
 def test_the_spread_criterion_adds_no_particle_in_water_at_rest():
-    """Built scenes at rest: the default threshold (1.0) flags exactly the particles the density ratio flags."""
-    for name in ("still-water", "steep-solid", "porous-still-water"):
+    """Built scenes at rest, the step's own PPE assembly: the default threshold (1.0) flags exactly the
+    particles that the density ratio alone (threshold 0) flags."""
+    for name in ("still-water", "steep-solid-coarse", "porous-still-water"):
         sim = prepare(isph.load_scene(name))
-        p = sim.params
-        r = sim.state.position
+        p, r = sim.params, sim.state.position
         idx, _, _ = neighbours.update(r, sim.config.neighbours)
-        pairs = pair_geometry(r, idx, p.h, sim.config.neighbours.periodic_length)
-        if sim.particles.medium is None:
-            ratio = surface_density_ratio(pairs, p.dp, p.lattice_sum)
-            volume = jnp.full(r.shape[0], p.dp**2)
-            factor = p.gradient_factor
-        else:
-            from isph_jax.physics.free_surface import porous_surface_ratio
-            from isph_jax.physics.porosity import local_medium
+        medium = sim.particles.medium if sim.config.porous is not None else None
+        local = local_medium(medium, r, p, None, sim.particles.fluid)
+        rest = jnp.zeros_like(r)
 
-            local = local_medium(sim.particles.medium, r, p, None, sim.particles.fluid)
-            volume = p.mass / local.density
-            ratio = porous_surface_ratio(pairs, volume, local.lattice_sum)
-            factor = local.gradient_factor
-        spread = position_divergence(pairs, volume, factor)
-        fluid = sim.particles.fluid
-        by_density = free_surface_mask(ratio, p.theta, fluid)
-        both = free_surface_mask(ratio, p.theta, fluid, spread, p.spread_threshold)
-        assert int(jnp.sum(by_density)) > 0, name
-        np.testing.assert_array_equal(np.asarray(both), np.asarray(by_density), err_msg=name)
+        @jax.jit
+        def surface(threshold, sim=sim, p=p, r=r, idx=idx, local=local, rest=rest):
+            params = p._replace(spread_threshold=threshold)
+            return pressure_system(sim.config, r, rest, idx, local, sim.particles, params, sim.state.dt, rest).surface
+
+        by_density, both = np.asarray(surface(jnp.zeros_like(p.theta))), np.asarray(surface(p.spread_threshold))
+        assert float(p.spread_threshold) == 1.0 and by_density.sum() > 0, name
+        np.testing.assert_array_equal(both, by_density, err_msg=name)
 
 
 def test_scene_rejects_a_spread_threshold_out_of_range():

@@ -501,7 +501,7 @@ def test_gaps_are_filled_below_the_water_and_not_before_a_free_face():
 
 @pytest.mark.slow
 def test_porous_still_water_is_hydrostatic_at_half_the_spacing(validation):
-    """Section 10 at dp = 0.005 m (about 11 minutes on two cores): within 2 % RMS inside and outside the block.
+    """Section 10 at dp = 0.005 m (about 8 minutes on two cores): within 2 % RMS inside and outside the block.
 
     The error at dp = 0.01 m (the strict xfail above) is mostly the Dirichlet P = 0 at the surface
     particles' centres, half a row below the water line: an offset of first order in dp, so halving dp

@@ -51,17 +51,14 @@ def position_divergence(pairs: Pairs, volume, gradient_factor) -> jnp.ndarray:
     return -jnp.sum(gather(volume, pairs.idx) * pairs.f * pairs.r2, axis=1) / gradient_factor
 
 
-def free_surface_mask(ratio, theta, candidates, spread=None, spread_threshold=0.0) -> jnp.ndarray:
-    """Particles with ``ratio < theta`` among ``candidates`` ``[n]`` bool.
+def free_surface_mask(ratio, theta, spread, spread_threshold, candidates) -> jnp.ndarray:
+    """Particles with ``ratio < theta`` or ``spread < spread_threshold`` among ``candidates`` ``[n]`` bool.
 
-    With ``spread`` (:func:`position_divergence`), also those with ``spread <
-    spread_threshold``: a clump of a few particles in a spray or a thin
-    backwash sheet has a summation density above theta (two particles 0.3 dp
-    apart count almost twice) and would otherwise be solved as interior water
-    with a nearly empty support, whose few PPE coefficients turn the
-    compression into a pressure spike.
+    ``spread`` is :func:`position_divergence`. A clump of a few particles in a
+    spray or a thin backwash sheet has a summation density above theta (two
+    particles 0.3 dp apart count almost twice) and would otherwise be solved as
+    interior water with a nearly empty support, whose few PPE coefficients turn
+    the compression into a pressure spike. ``spread_threshold = 0`` leaves the
+    density test of section 6 alone.
     """
-    surface = ratio < theta
-    if spread is not None:
-        surface = surface | (spread < spread_threshold)
-    return candidates & surface
+    return candidates & ((ratio < theta) | (spread < spread_threshold))
