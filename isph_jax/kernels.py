@@ -122,6 +122,23 @@ def lattice_laplacian_factor(spacing_over_h: float, arrangement: str = "hexagona
     return float(-(s**2) * (f * r2 * x * x / (r2 + eta_over_h**2)).sum())
 
 
+def _pair_potential_hessian(spacing_over_h: float, arrangement: str):
+    """Lattice points ``R_j`` ``[m, 2]`` within the support and ``Phi(R_j)`` ``[m, 2, 2]``, the Hessian of W there (h = 1)."""
+    import numpy as np
+
+    s = float(spacing_over_h)
+    pts = _support_points(s, arrangement)
+    r = np.linalg.norm(pts, axis=1)
+    keep = (r > 0) & (r < SUPPORT)
+    pts, r = pts[keep], r[keep]
+    t = 1.0 - 0.5 * r
+    d1 = -(35.0 / (4.0 * math.pi)) * t**3 * r  # dW/dr, h = 1
+    d2 = (7.0 / (4.0 * math.pi)) * (-5.0 * t**3 + 7.5 * r * t**2)  # d2W/dr2
+    n = pts / r[:, None]
+    nn = n[:, :, None] * n[:, None, :]
+    return pts, d2[:, None, None] * nn + (d1 / r)[:, None, None] * (np.eye(2) - nn)
+
+
 def lattice_pressure_stiffness(spacing_over_h: float, arrangement: str = "hexagonal", samples: int = 33) -> float:
     """Smallest eigenvalue over wave vectors of the lattice's stiffness under a uniform pressure.
 
@@ -140,18 +157,34 @@ def lattice_pressure_stiffness(spacing_over_h: float, arrangement: str = "hexago
     import numpy as np
 
     s = float(spacing_over_h)
-    pts = _support_points(s, arrangement)
-    r = np.linalg.norm(pts, axis=1)
-    keep = (r > 0) & (r < SUPPORT)
-    pts, r = pts[keep], r[keep]
-    t = 1.0 - 0.5 * r
-    d1 = -(35.0 / (4.0 * math.pi)) * t**3 * r  # dW/dr, h = 1
-    d2 = (7.0 / (4.0 * math.pi)) * (-5.0 * t**3 + 7.5 * r * t**2)  # d2W/dr2
-    n = pts / r[:, None]
-    nn = n[:, :, None] * n[:, None, :]
-    phi = d2[:, None, None] * nn + (d1 / r)[:, None, None] * (np.eye(2) - nn)
+    pts, phi = _pair_potential_hessian(s, arrangement)
     k = np.linspace(-1.3 * math.pi / s, 1.3 * math.pi / s, samples)  # covers the hexagonal zone too
     kx, kz = np.meshgrid(k, k)
     phase = 1.0 - np.cos(kx.ravel()[:, None] * pts[:, 0] + kz.ravel()[:, None] * pts[:, 1])  # [nk, m]
     D = np.einsum("km,mab->kab", phase, phi)
     return float(np.linalg.eigvalsh(D)[:, 0].min())
+
+
+def lattice_shear_modulus(spacing_over_h: float, arrangement: str = "hexagonal") -> float:
+    """``G / P``: the shear modulus that a uniform pressure P gives the undisturbed lattice, per unit P.
+
+    The long-wave limit of :func:`lattice_pressure_stiffness`: for a
+    displacement ``u`` across a wave vector ``k`` along x, ``D(k) ~ (k^2 / 2)
+    sum_j X_j^2 Phi(R_j)``, so the symmetric pressure gradient accelerates the
+    particles by ``-(G / rho) k^2 u`` with ``G / P = dp^2 sum_j X_j^2
+    Phi_zz(R_j)``, as if the water were an elastic solid whose shear modulus is
+    this fraction of the local pressure (hexagonal lattice: 0.059 at h = 1.2 dp,
+    0.011 at 1.4 dp, negative from about 1.45 to 1.6 dp; the hexagonal lattice is
+    isotropic, so the direction of k does not matter). In a wave started from
+    the undisturbed lattice the hydrostatic pressure then adds the elastic
+    energy of the strain to the gravity restoring force: for the potential flow
+    of a linear wave over a flat bed, ``E_el / E_grav = 2 G / P`` whatever the
+    wavenumber and depth, so the frequency is ``sqrt(1 + 2 G / P)`` times the
+    linear one until the strain is large enough for particles to change
+    neighbours: +6.0 % at h = 1.2 dp, with the corrector's division by
+    :func:`lattice_gradient_factor` (0.963), which scales G by the same 1/0.963.
+    A dimensionless number (units of h = 1).
+    """
+    s = float(spacing_over_h)
+    pts, phi = _pair_potential_hessian(s, arrangement)
+    return float(s**2 * (pts[:, 0] ** 2 * phi[:, 1, 1]).sum())

@@ -13,6 +13,7 @@ from isph_jax.kernels import (
     lattice_kernel_sum,
     lattice_laplacian_factor,
     lattice_pressure_stiffness,
+    lattice_shear_modulus,
     wendland_c2,
     wendland_c2_grad_factor,
 )
@@ -155,3 +156,34 @@ def test_square_lattice_is_unstable_under_pressure_and_hexagonal_is_not():
     rng = np.random.default_rng(3)
     for _ in range(3):
         assert _pressure_force_work("hexagonal", lambda pos, ax, az: rng.standard_normal(pos.shape)) < 0
+
+
+@pytest.mark.parametrize("h_over_dp", [1.2, 1.4, 1.5])
+def test_uniform_pressure_gives_the_lattice_the_predicted_shear_modulus(h_over_dp):
+    # Independent check of kernels.lattice_shear_modulus with the solver's own force: a periodic
+    # hexagonal lattice under a uniform P, sheared by u_z = e sin(k x) with one wavelength over the
+    # period (k h = 0.12 at 64 columns), must accelerate as a solid of shear modulus G:
+    # a_z = -(G / rho) k^2 u_z. The long-wave formula drops terms of relative size (k h)^2 / 10, about
+    # 0.2 %; the tolerance, 2 % of G / P at h = 1.2 dp, covers that and is ten times smaller than the
+    # differences between the three smoothing lengths.
+    dp, rho, P = 0.01, 1.0, 1000.0
+    h = h_over_dp * dp
+    from isph_jax.scene.build import lattice_spacing
+
+    ax, az = lattice_spacing(dp, "hexagonal")
+    nx, nz = 64, 16
+    L, H = nx * ax, nz * az
+    pos = lattice_fill(0.0, L - 1e-9, 0.0, H - 1e-9, dp, "hexagonal")
+    k = 2 * np.pi / L
+    u = np.stack([np.zeros(len(pos)), 1e-4 * dp * np.sin(k * pos[:, 0])], axis=1)
+    r = jnp.asarray(pos + u)
+    spec = allocate(pos, SUPPORT * h, ((0.0, L), (-0.1, H + 0.1)), periodic_length=L)
+    idx, overflow, _ = update(r, spec)
+    assert not overflow
+    n = len(pos)
+    a = np.asarray(pressure_acceleration(pair_geometry(r, idx, h, L), jnp.full(n, P), jnp.full(n, rho), rho * dp**2))
+    inner = (pos[:, 1] > 3 * h) & (pos[:, 1] < H - 3 * h)
+    # Least squares over the inner rows: a_z = -s u_z.
+    s = -np.sum(a[inner, 1] * u[inner, 1]) / np.sum(u[inner, 1] ** 2)
+    expected = P / rho * k**2 * lattice_shear_modulus(1 / h_over_dp)
+    assert s == pytest.approx(expected, abs=0.02 * P / rho * k**2 * lattice_shear_modulus(1 / 1.2))
