@@ -45,6 +45,7 @@ def test_builtin_scenes_listed_with_descriptions() -> None:
     scenes = builtin_scenes()
     assert set(scenes) == {
         "still-water",
+        "sloshing-tank",
         "dam-break",
         "poiseuille",
         "steep-solid",
@@ -251,8 +252,8 @@ def test_bad_files_are_scene_errors(tmp_path: Path) -> None:
             (
                 "unknown scene family 'dambreak' (did you mean 'dam-break'?); "
                 "built-in families: dam-break, mild-porous-beach, mild-porous-layer, mild-solid, poiseuille, "
-                "porous-channel, porous-dam-break, porous-still-water, solitary-flat, steep-porous-beach, "
-                "steep-porous-layer, steep-solid, still-water"
+                "porous-channel, porous-dam-break, porous-still-water, sloshing-tank, solitary-flat, "
+                "steep-porous-beach, steep-porous-layer, steep-solid, still-water"
             ),
         ),
         ({"name": "x"}, "missing key 'scene'"),

@@ -9,12 +9,11 @@ expected failure.
 What is known about each is in its reason string and in the README.
 """
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import isph_jax as isph
-from isph_jax import Kind
+from isph_jax import Kind, sloshing
 
 from .helpers import load_reference
 
@@ -238,8 +237,9 @@ def crest_time_and_height(t: np.ndarray, eta: np.ndarray) -> tuple[float, float]
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
-    reason="known: the celerity is 4.2 % above sqrt(g (h0 + H)) (height 0.994 H) since the wall lattice no longer "
-    "holds the bottom row (-1.3 % before); the standing wave's period is short by 3.5 - 6 % likewise",
+    reason="known: the celerity is 4.2 % above sqrt(g (h0 + H)) (height 0.994 H), -1.3 % while the wall lattice "
+    "held the bottom row; the particle lattice's shear modulus under pressure, 0.062 P at h = 1.2 dp "
+    "(kernels.lattice_shear_modulus), makes linear waves 6.0 % fast (the standing wave: 5.7 %)",
 )
 def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path, validation):
     """A paddle-made solitary wave, H/h0 = 0.2, h0 = 0.21 m, dp = 0.02 m (2100 fluid particles).
@@ -276,69 +276,49 @@ def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path, valid
     assert c == pytest.approx(c_ref, rel=0.03)
 
 
-def _standing_wave(tank_length, dp, t_end, amplitude=0.006, depth=0.21, interval=0.01):
-    """The first sloshing mode of a closed tank, started from the linear potential flow at its still surface.
+def _standing_wave(**overrides):
+    """The ``sloshing-tank`` scene (first mode from linear potential flow) to 0.45 s, a little past T/4.
 
-    Returns the mode's wavenumber and linear frequency, the output times, per output the modal velocity
-    coefficient of the whole water and of its bottom and top rows (least-squares fits of the
-    potential-flow shape, [m/s]), and those rows' heights above the bed.
+    Returns the built tank length and depth, the mode's wavenumber and linear frequency, the output
+    times, per output the modal velocity of the whole water and of its bottom and top rows
+    (least-squares fits of the potential-flow shape, [m/s]), and those rows' heights above the bed.
     """
-    from isph_jax.simulate import make_advance, prepare
-
-    scene = isph.load_scene(
-        "still-water", tank_length=tank_length, tank_height=0.4, water_depth=depth, dp=dp, t_end=t_end
-    )
-    sim = prepare(scene)
-    fluid = np.asarray(sim.particles.fluid)
-    pos = np.asarray(sim.state.position)
-    x0, z0 = pos[fluid, 0].min() - dp / 2, pos[fluid, 1].min() - dp / 2
-    length = pos[fluid, 0].max() + dp / 2 - x0
-    k = np.pi / length
-    omega = np.sqrt(G * k * np.tanh(k * depth))
-
-    def shape(p):
-        x, z = p[:, 0] - x0, p[:, 1] - z0
-        return np.stack([-np.sin(k * x) * np.cosh(k * z), np.cos(k * x) * np.sinh(k * z)], axis=1) / np.cosh(k * depth)
-
-    # eta = a sin(omega t) cos(k x): the velocity potential's amplitude is a omega / k / tanh(k h0).
-    velocity = np.where(fluid[:, None], amplitude * omega / np.tanh(k * depth) * shape(pos), 0.0)
-    state = sim.state._replace(velocity=jnp.asarray(velocity))
-    advance = make_advance(sim.config)
-    times, whole, bottom, top = [], [], [], []
-    rows = np.round((pos[fluid, 1] - z0) / dp, 3)
-    t = 0.0
-    while True:
-        p, u = np.asarray(state.position)[fluid], np.asarray(state.velocity)[fluid]
-        phi = shape(p)
-        times.append(float(state.time))
-        whole.append(np.sum(u * phi) / np.sum(phi * phi))
-        for out, row in ((bottom, rows == rows.min()), (top, rows == rows.max())):
-            out.append(np.sum(u[row, 0] * phi[row, 0]) / np.sum(phi[row, 0] ** 2))
-        if t >= t_end - 1e-9:
-            break
-        t += interval
-        state, stats = advance(state, sim.particles, sim.params, t, 100_000)
-        assert int(stats.flags) == 0
-    z_rows = (pos[fluid, 1][rows == rows.min()].mean() - z0, pos[fluid, 1][rows == rows.max()].mean() - z0)
-    return k, omega, np.array(times), np.array(whole), np.array(bottom), np.array(top), z_rows
+    scene = isph.load_scene("sloshing-tank", **({"t_end": 0.45} | overrides))
+    result = isph.run(scene)
+    built = result.summary["geometry_built"]
+    length, depth = built["tank_length"], built["water_depth"]
+    first = result.frames[0]
+    fluid = first.kind == Kind.FLUID
+    z = first.position[fluid, 1]
+    rows = {"bottom": np.isclose(z, z.min()), "top": np.isclose(z, z.max())}
+    series = {"whole": [], "bottom": [], "top": []}
+    for frame in result.frames:
+        p, u = frame.position[fluid], frame.velocity[fluid]
+        series["whole"].append(sloshing.modal_velocity(p, u, length, depth))
+        for name, row in rows.items():
+            shape = sloshing.mode_shape(p[row], length, depth)[:, 0]
+            series[name].append(np.sum(u[row, 0] * shape) / np.sum(shape**2))
+    times = np.array([f.time for f in result.frames])
+    k, omega = sloshing.wavenumber(length), sloshing.frequency(length, depth, G)
+    heights = (z[rows["bottom"]].mean(), z[rows["top"]].mean())
+    return k, omega, times, *(np.array(series[n]) for n in ("whole", "bottom", "top")), heights
 
 
 @pytest.fixture(scope="module")
 def standing_wave():
-    return _standing_wave(1.0, 0.02, 0.45)
+    return _standing_wave()
 
 
 def test_standing_wave_slides_along_the_bed(standing_wave, validation):
-    """The first sloshing mode of a 1 m tank, h0 = 0.21 m (k h0 = 0.65), dp = 0.02 m, 6 mm amplitude.
+    """The first sloshing mode of a 1 m tank, h0 = 0.21 m (k h0 = 0.66), dp = 0.02 m, 6 mm amplitude.
 
     Linear potential theory: the horizontal velocity of each row varies as cosh(k z), and the bed
     does not slow the water (the viscosity, 1e-6 m^2/s, gives a boundary layer of sqrt(2 nu / omega)
-    = 0.7 mm, a thirtieth of dp). Measured at T/8, the bottom row moves at 0.924 of its potential-flow
-    speed relative to the top row. Before the wall-plane form of the pressure gradient
-    (``pressure.off_plane_part``) the wall lattice held it: 0.24 at T/16 and -0.43 at T/8 (the bottom
-    row already moving backwards). What is left is the same ripple in the pressure-difference part of
-    the sum, ``(P_j - P_i) grad W``, about rho g dp where the removed part was 2 P. The tolerance,
-    10 %, tells the two apart.
+    = 0.7 mm, a thirtieth of dp). Before the wall-plane form of the pressure gradient
+    (``pressure.off_plane_part``) the wall lattice held the bed row: 0.24 of its potential-flow speed
+    at T/16 and -0.43 at T/8 (already moving backwards); now 0.93 at T/8. What is left is the same
+    ripple in the pressure-difference part of the sum, ``(P_j - P_i) grad W``, about rho g dp where the
+    removed part was 2 P. The tolerance, 10 %, tells the two apart.
     """
     k, omega, t, _, bottom, top, (z_bottom, z_top) = standing_wave
     eighth = np.argmin(np.abs(t - 2 * np.pi / omega / 8))
@@ -359,15 +339,19 @@ def test_standing_wave_slides_along_the_bed(standing_wave, validation):
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
-    reason="known: the velocity passes zero 6 % before T/4 (1 m tank, dp = 0.02 m); in a 2 m tank 3.5 % before "
-    "at dp = 0.02 and 0.01 m alike, with lattice_correction = false and with theta = 0.9",
+    reason="known: the mode's velocity passes zero 5.4 % before T/4 (1 m tank, dp = 0.02 m): the symmetric "
+    "pressure gradient gives the particle lattice a shear modulus of 0.062 P at h = 1.2 dp "
+    "(kernels.lattice_shear_modulus), which predicts a frequency 6.0 % high",
 )
 def test_standing_wave_keeps_its_period(standing_wave, validation):
-    """The same wave: its velocity passes zero at a quarter of the linear period T = 2 pi / omega."""
+    """The same wave: its velocity passes zero at a quarter of the linear period T = 2 pi / omega.
+
+    Tolerance 5 % of T/4. The known answer is linear theory, omega^2 = g k tanh(k h0), for the built
+    tank (1.0057 m: a whole number of lattice columns); the amplitude, 6 mm (a k = 0.019), shifts it by
+    far less than that.
+    """
     _, omega, t, whole, *_ = standing_wave
-    crossing = np.flatnonzero(np.diff(np.sign(whole)))[0]
-    t_zero = t[crossing] + (t[crossing + 1] - t[crossing]) * whole[crossing] / (whole[crossing] - whole[crossing + 1])
-    error = t_zero / (np.pi / omega / 2) - 1
+    error = sloshing.first_zero(t, whole) / (np.pi / omega / 2) - 1
     validation(
         "core-standing-wave-period",
         "standing wave in a 1 m tank, h0 = 0.21 m, first mode",

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .. import wavemaker
+from .. import sloshing, wavemaker
 from ..runup import Beach
 from ..state import Kind
 from .schema import smoothing_length
@@ -497,6 +497,20 @@ def build_still_water(scene) -> Layout:
     return dataclasses.replace(layout, built=built | {"water_depth": g.water_depth})
 
 
+def build_sloshing_tank(scene) -> Layout:
+    """Still water in a closed tank moving with the first sloshing mode's linear potential flow (:mod:`isph_jax.sloshing`)."""
+    layout = build_still_water(scene)
+    g = scene.geometry
+    length, depth = layout.built["tank_length"], g.water_depth
+    fluid = layout.kind == Kind.FLUID
+    velocity = np.zeros_like(layout.position)
+    velocity[fluid] = sloshing.initial_velocity(
+        layout.position[fluid], length, depth, g.amplitude, abs(scene.physics.gravity[1])
+    )
+    built = layout.built | {"amplitude": g.amplitude}
+    return dataclasses.replace(layout, velocity=velocity, built=built)
+
+
 def build_dam_break(scene) -> Layout:
     """A column of water at rest against the left wall of a dry tank."""
     g = scene.geometry
@@ -746,6 +760,7 @@ def build_flume(scene) -> Layout:
 
 BUILDERS = {
     "still-water": build_still_water,
+    "sloshing-tank": build_sloshing_tank,
     "dam-break": build_dam_break,
     "poiseuille": build_poiseuille,
     "steep-solid": build_flume,

@@ -111,8 +111,8 @@ class Field:
 
     ``bounds`` applies to ``float`` and ``int`` fields (and to every element
     of ``floats`` fields), ``choices`` to
-    ``choice`` fields.  A geometry field whose ``unit`` is ``"m"`` is a
-    length and must span at least two particles (``>= 2 * numerics.dp``).
+    ``choice`` fields.  A ``span`` (a geometry length made by :func:`length`)
+    must span at least two particles (``>= 2 * numerics.dp``).
     """
 
     name: str
@@ -122,6 +122,7 @@ class Field:
     unit: str = ""
     bounds: Range | None = None
     choices: tuple[str, ...] = ()
+    span: bool = False
 
     def allowed(self) -> str:
         """The allowed values in words, as used in messages and docs."""
@@ -141,7 +142,7 @@ class Field:
 
 def length(name: str, default: float, doc: str) -> Field:
     """A positive length field in metres (the usual geometry field)."""
-    return Field(name, "float", default, doc, unit="m", bounds=POSITIVE)
+    return Field(name, "float", default, doc, unit="m", bounds=POSITIVE, span=True)
 
 
 # Top-level fields.  The defaults of ``scene``, ``name`` and ``description``
@@ -802,7 +803,7 @@ def _common_checks(scene: Scene, family: Family) -> Iterator[str]:
     )
     for f in family.geometry:
         value = scene.geometry[f.name]
-        if f.unit == "m" and _short(value, 2 * n.dp):
+        if f.span and _short(value, 2 * n.dp):
             yield (
                 f"geometry.{f.name} = {_fmt(value)} is below 2 * numerics.dp = "
                 f"{_num(2 * n.dp)} (numerics.dp = {_fmt(n.dp)}): "
@@ -815,6 +816,22 @@ def _still_water_checks(scene: Scene) -> Iterator[str]:
     yield from _not_above(
         "geometry.water_depth", g.water_depth, "geometry.tank_height", g.tank_height, "the water must fit in the tank"
     )
+
+
+def _sloshing_checks(scene: Scene) -> Iterator[str]:
+    yield from _still_water_checks(scene)
+    g = scene.geometry
+    if g.amplitude > 0.1 * g.water_depth:
+        yield (
+            f"geometry.amplitude = {_fmt(g.amplitude)} is above 0.1 * geometry.water_depth = "
+            f"{_num(0.1 * g.water_depth)} (geometry.water_depth = {_fmt(g.water_depth)}): "
+            "the start is the linear mode, which needs a small amplitude"
+        )
+    if g.water_depth + g.amplitude > g.tank_height:
+        yield (
+            f"geometry.water_depth + geometry.amplitude = {_num(g.water_depth + g.amplitude)} is above "
+            f"geometry.tank_height = {_fmt(g.tank_height)}: the crest must stay in the tank"
+        )
 
 
 def _dam_break_checks(scene: Scene) -> Iterator[str]:
@@ -1150,6 +1167,29 @@ FAMILIES: dict[str, Family] = {
         ),
         defaults={"physics.turbulence": False, "numerics.dp": 0.01, "run.t_end": 1.0, "run.output_interval": 0.1},
         check=_still_water_checks,
+    ),
+    "sloshing-tank": Family(
+        description="the first sloshing mode of a closed tank, started from linear potential flow (wave-period check)",
+        geometry=(
+            length("tank_length", 1.0, "inner length of the tank (the mode's half wavelength)"),
+            length("tank_height", 0.4, "inner height of the tank"),
+            length("water_depth", 0.21, "depth of the water at rest"),
+            Field(
+                "amplitude",
+                "float",
+                0.006,
+                "surface amplitude of the mode (linear theory: much smaller than the depth and the tank length)",
+                unit="m",
+                bounds=NON_NEGATIVE,
+            ),
+        ),
+        defaults={
+            "physics.turbulence": False,
+            "numerics.dp": 0.02,
+            "run.t_end": 1.5,
+            "run.output_interval": 0.01,
+        },
+        check=_sloshing_checks,
     ),
     "dam-break": Family(
         description="a water column at the left wall of a tank, released at t = 0",
