@@ -17,7 +17,13 @@ import jax.numpy as jnp
 from . import neighbours, wavemaker
 from .neighbours import NeighbourSpec
 from .pairs import Pairs, gather, pair_geometry
-from .physics.free_surface import free_surface_mask, porous_surface_ratio, position_divergence, surface_density_ratio
+from .physics.free_surface import (
+    free_surface_mask,
+    porous_surface_ratio,
+    position_divergence,
+    surface_density_ratio,
+    unsupported,
+)
 from .physics.porosity import Local, local_medium
 from .physics.resistance import ergun_coefficients, implicit_drag
 from .physics.turbulence import sps_divergence, sps_stress_over_density, velocity_gradient
@@ -198,6 +204,7 @@ def pressure_system(
     extended = gather(dummy, idx) | (gather(dry, idx) & fluid[:, None])
     spread = position_divergence(pairs, volume, local.gradient_factor)
     surface = free_surface_mask(ratio, params.theta, spread, params.spread_threshold, fluid)
+    surface = surface | unsupported(pairs, surface, fluid)
     # The support of a wall particle always reaches outside the fluid, so its
     # summation density is no measure of compression: walls use the divergence part only.
     gamma = jnp.where(fluid, params.gamma, 1.0)

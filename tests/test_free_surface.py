@@ -7,10 +7,11 @@ import pytest
 
 import isph_jax as isph
 from isph_jax import neighbours
-from isph_jax.kernels import lattice_gradient_factor, lattice_kernel_sum, lattice_offsets
+from isph_jax.kernels import SUPPORT, lattice_gradient_factor, lattice_kernel_sum, lattice_offsets
 from isph_jax.pairs import pair_geometry
-from isph_jax.physics.free_surface import free_surface_mask, position_divergence, surface_density_ratio
+from isph_jax.physics.free_surface import free_surface_mask, position_divergence, surface_density_ratio, unsupported
 from isph_jax.physics.porosity import local_medium
+from isph_jax.scene.build import lattice_spacing
 from isph_jax.simulate import prepare
 from isph_jax.step import pressure_system
 
@@ -87,3 +88,35 @@ def test_the_spread_criterion_adds_no_particle_in_water_at_rest():
 def test_scene_rejects_a_spread_threshold_out_of_range():
     with pytest.raises(isph.SceneError, match=r"numerics\.spread_threshold = 2\.5: must be in \[0, 2\]"):
         isph.load_scene("dam-break", spread_threshold=2.5)
+
+
+def test_a_droplet_of_seven_is_free_surface_all_through():
+    # A hexagonal ring of six round a centre, alone in the air. At h = 1.2 dp the centre passes
+    # both tests of free_surface_mask (density ratio above theta = 0.97, spread above 1), yet
+    # nothing but the flagged ring is within its reach: unsupported() flags it. A wall particle
+    # in the centre holds the ring up instead, and inside a block a particle keeps unflagged
+    # neighbours.
+    dp = 0.01
+    h = 1.2 * dp
+    a = lattice_spacing(dp, "hexagonal")[0]
+    ring = np.array([[0.0, 0.0]] + [[a * np.cos(t), a * np.sin(t)] for t in np.arange(6) * np.pi / 3])
+
+    def pairs_of(pos):
+        spec = neighbours.allocate(pos, SUPPORT * h, ((-0.2, 0.2), (-0.2, 0.2)))
+        idx, overflow, _ = neighbours.update(jnp.asarray(pos), spec)
+        assert not overflow
+        return pair_geometry(jnp.asarray(pos), idx, h, None)
+
+    pairs = pairs_of(ring)
+    ratio = np.asarray(surface_density_ratio(pairs, dp, lattice_kernel_sum(1 / 1.2)))
+    spread = np.asarray(position_divergence(pairs, jnp.full(7, dp**2), lattice_gradient_factor(1 / 1.2)))
+    assert ratio[0] > 0.97 and spread[0] > 1.0
+    assert ratio[0] == pytest.approx(0.974, abs=0.001) and spread[0] == pytest.approx(1.6, abs=0.05)
+    ring_flagged = jnp.asarray(np.arange(7) > 0)
+    assert np.asarray(unsupported(pairs, ring_flagged, jnp.ones(7, bool)))[0]
+    # The centre a wall particle: every ring particle is held up by it.
+    assert not np.asarray(unsupported(pairs, ring_flagged, ring_flagged)).any()
+    block = np.array([[i * a + 0.5 * a * (j % 2), j * a * np.sqrt(3) / 2] for i in range(-4, 5) for j in range(-4, 5)])
+    outer = jnp.asarray(np.abs(block).max(axis=1) > 2.5 * a)
+    held = ~np.asarray(unsupported(pairs_of(block), outer, jnp.ones(len(block), bool)))
+    assert held[~np.asarray(outer)].all()

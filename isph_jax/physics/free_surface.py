@@ -62,3 +62,25 @@ def free_surface_mask(ratio, theta, spread, spread_threshold, candidates) -> jnp
     density test of section 6 alone.
     """
     return candidates & ((ratio < theta) | (spread < spread_threshold))
+
+
+def unsupported(pairs: Pairs, surface, fluid) -> jnp.ndarray:
+    """Fluid particles none of whose neighbours holds them up ``[n]`` bool: every other neighbour is on the free surface.
+
+    A neighbour is another particle within the kernel's support (``W > 0``);
+    ``surface`` ``[n]`` the particles flagged so far (fluid only); a boundary
+    neighbour or an unflagged fluid neighbour holds a particle up. The centre of a droplet of
+    seven particles (one hexagonal ring round it) passes both tests of
+    :func:`free_surface_mask`: at h = 1.2 dp its ring and the next, empty shells
+    leave a summation-density ratio of 0.974 and a spread of 1.6. As interior
+    water inside a ring of Dirichlet P = 0 its PPE row turns the drop's
+    expansion into tens of kPa of suction, the flag flickers as the drop
+    contracts and expands, and the drop blows up (observed on the 1:20 slope,
+    H/h0 = 0.188, dp = 0.02 m: -10 kPa, then -70 kPa, then -1.3e9 Pa within
+    35 steps at x = 5.95 m, 2 dp above the bed). Water with at least one
+    unflagged neighbour or a wall in reach is left as it is.
+    """
+    n = surface.shape[0]
+    others = (pairs.w > 0) & (pairs.idx != jnp.arange(n)[:, None])
+    holds = others & ~gather(surface, pairs.idx)
+    return fluid & ~jnp.any(holds, axis=1)
