@@ -46,19 +46,10 @@ CASES = [
             ),
         ),
     ),
-    pytest.param(
-        "mild-solid",
-        0.188,
-        "synolakis_breaking",
-        marks=pytest.mark.xfail(
-            strict=True,
-            raises=AssertionError,
-            reason=UNDER_RESOLVED.format(
-                "-23.9 % (R/h0 0.319 against 0.419, 2026-12-18, with the spread test of the free surface; before "
-                "it the run stopped at 7.83 s when a particle from the swash zone left the domain at 14 m/s)"
-            ),
-        ),
-    ),
+    # +0.9 % (R/h0 0.423 against 0.419, 2026-12-19, 1,958 s on one core) with free-surface flags for particles
+    # nothing holds up; the build before stopped at 4.75 s (a particle out through the bottom at 267 m/s), and
+    # -23.9 % (R/h0 0.319, 2026-12-18) before the wall-plane form of the pressure gradient.
+    ("mild-solid", 0.188, "synolakis_breaking"),
     pytest.param(
         "mild-solid",
         0.28,
