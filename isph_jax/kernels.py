@@ -174,7 +174,7 @@ def lattice_shear_modulus(spacing_over_h: float, arrangement: str = "hexagonal")
     particles by ``-(G / rho) k^2 u`` with ``G / P = dp^2 sum_j X_j^2
     Phi_zz(R_j)``, as if the water were an elastic solid whose shear modulus is
     this fraction of the local pressure (hexagonal lattice: 0.059 at h = 1.2 dp,
-    0.011 at 1.4 dp, negative from about 1.45 to 1.6 dp; the hexagonal lattice is
+    0.011 at 1.4 dp, negative below about 1.12 dp and from 1.45 to 1.6 dp; the hexagonal lattice is
     isotropic, so the direction of k does not matter). In a wave started from
     the undisturbed lattice the hydrostatic pressure then adds the elastic
     energy of the strain to the gravity restoring force: for the potential flow
