@@ -57,8 +57,9 @@ CASES = [
         marks=pytest.mark.xfail(
             strict=True,
             raises=isph.SimulationError,
-            reason="known: still stops with the free-surface flag for droplets nothing holds up (rerun 2026-12-19, "
-            "1,573 s on one core); without that flag, with the wall-plane form of the pressure gradient, the run "
+            reason="known: with the free-surface flag for droplets nothing holds up the run stops at step 7356, "
+            "t = 6.03 s (2026-12-19, 1,573 s on one core), a particle out through the bottom of the domain at "
+            "(-544, -1110) m/s from x = 6.56 m; without that flag, with the wall-plane form of the pressure gradient, the run "
             "stopped at step 9562, t = 7.18 s (1,406 s), a particle thrown out through the top of the domain "
             "(z = 2.52 m, moving at "
             "(-2.91, 2.63) m/s at x = 5.63 m); before it R/h0 = 0.452 against 0.529 (-14.4 %, 2026-12-18), the first "
