@@ -279,9 +279,9 @@ def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path, valid
 def _standing_wave(**overrides):
     """The ``sloshing-tank`` scene (first mode from linear potential flow) to 0.45 s, a little past T/4.
 
-    Returns the built tank length and depth, the mode's wavenumber and linear frequency, the output
-    times, per output the modal velocity of the whole water and of its bottom and top rows
-    (least-squares fits of the potential-flow shape, [m/s]), and those rows' heights above the bed.
+    Returns the mode's wavenumber and linear frequency for the built tank, the output times, per
+    output the modal velocity of the whole water and of its bottom and top rows (least-squares fits
+    of the potential-flow shape, [m/s]), and those rows' heights above the bed.
     """
     scene = isph.load_scene("sloshing-tank", **({"t_end": 0.45} | overrides))
     result = isph.run(scene)
