@@ -241,7 +241,7 @@ def dummy_pressure(pressure, mirror, dummy, positions, density, gravity) -> jnp.
 
 
 def pressure_acceleration(
-    pairs: Pairs, pressure, density, mass, extended=None, offset=None, planes=None
+    pairs: Pairs, pressure, density, mass, extended=None, offset=None, planes=None, boundary=None
 ) -> jnp.ndarray:
     """``-(grad P / rho)_i = -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij`` ``[n, 2]``.
 
@@ -271,29 +271,46 @@ def pressure_acceleration(
     s = p_over[:, None] + p_over_j
     terms = s[..., None] * pairs.grad_w
     if planes is not None:
-        terms = terms - 2.0 * p_over[:, None, None] * off_plane_part(pairs.grad_w, planes)
+        terms = terms - 2.0 * p_over[:, None, None] * off_plane_part(pairs.grad_w, planes, boundary)
     return -mass * jnp.sum(terms, axis=1)
 
 
-def off_plane_part(grad_w, planes) -> jnp.ndarray:
+def off_plane_part(grad_w, planes, boundary) -> jnp.ndarray:
     """``K_j grad_i W_ij - sum_k (grad_i W_ij . n_jk) n_jk`` ``[n, c, 2]``, K_j the number of planes of neighbour j.
 
     planes ``[n, c, 2, 2]``: the :func:`~isph_jax.scene.build.wall_planes` of
     each neighbour (zero for fluid neighbours and padding, which makes the
-    result zero there). Behind one plane wall this is the part of the kernel
+    result zero there); boundary ``[n, c]`` bool: which neighbours are wall or
+    dummy particles (None: every row as if all its boundary neighbours had planes). Behind one plane wall this is the part of the kernel
     gradient along the wall. In the block behind a corner of the water the
     solid is the union of two half planes, each of whose kernel-gradient sums is
     normal to its wall; ``sum_k (g . n_k) n_k - (K - 1) g`` counts such a
     particle in both and takes the overlap off once (for a right-angled corner
     the block then drops out), and this function returns what is taken away.
+
+    Nothing is taken away in a row that sees a boundary particle without
+    planes (those near the ends of a slope, where the scene lattice and the
+    lattice turned along the slope meet, see ``wall_planes``): there the
+    boundary is not one lattice of plane walls, its sum along each wall is
+    not zero in the continuum, and what balances it is the fluid's own sum
+    (all of a particle's kernel gradients sum to the gradient of its kernel
+    sum, which the PPE keeps level); taking it away leaves a force
+    proportional to the pressure (measured on the steep slope's toe: see
+    ``wall_planes``).
     """
     along = jnp.einsum("nca,ncka->nck", grad_w, planes)
     projected = jnp.einsum("nck,ncka->nca", along, planes)
-    count = jnp.sum(jnp.any(planes != 0, axis=-1), axis=-1).astype(grad_w.dtype)
-    return count[..., None] * grad_w - projected
+    count = jnp.sum(jnp.any(planes != 0, axis=-1), axis=-1)
+    if boundary is None:
+        return count.astype(grad_w.dtype)[..., None] * grad_w - projected
+    plane_rows = ~jnp.any(boundary & (count == 0), axis=1)
+    part = count.astype(grad_w.dtype)[..., None] * grad_w - projected
+    return jnp.where(plane_rows[:, None, None], part, 0.0)
 
 
-def pore_pressure_acceleration(pairs: Pairs, pressure, density, mass, water_density, extended, offset, planes=None):
+def pore_pressure_acceleration(
+    pairs: Pairs, pressure, density, mass, water_density, extended, offset, planes=None, boundary=None
+):
     """``-(grad P)_i / rho_w = -(1/rho_w) sum_j V_j (P_i + P_j) grad_i W_ij`` ``[n, 2]``, ``V_j = m_j / rho_j``.
 
     The pressure gradient of a porous scene (see step.corrector): the pore
@@ -318,7 +335,7 @@ def pore_pressure_acceleration(pairs: Pairs, pressure, density, mass, water_dens
     terms = (volume * (pressure[:, None] + p_j) / water_density)[..., None] * pairs.grad_w
     if planes is not None:
         terms = terms - 2.0 * (volume * pressure[:, None] / water_density)[..., None] * off_plane_part(
-            pairs.grad_w, planes
+            pairs.grad_w, planes, boundary
         )
     return -jnp.sum(terms, axis=1)
 

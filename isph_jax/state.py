@@ -35,7 +35,8 @@ class Particles(NamedTuple):
     fluid particles); wall_planes ``[n, 2, 2]``: for a boundary particle the
     unit normals of the one or two plane walls it lies behind (two in the
     block behind a corner of the water, the second zero otherwise; zero for
-    fluid particles), see :func:`~isph_jax.pressure.off_plane_part`; paddle ``[n]`` bool: boundary particles of the piston
+    fluid particles and for boundary particles near the ends of a slope),
+    see :func:`~isph_jax.pressure.off_plane_part`; paddle ``[n]`` bool: boundary particles of the piston
     wavemaker, which move rigidly in x; rest_position ``[n, 2]`` [m]: their
     position with the paddle at X = 0 (the initial position of every particle);
     medium: the porous medium's fill grid and lattice tables

@@ -278,12 +278,13 @@ def corrector(
     fluid = particles.fluid
     rho = local.density
     planes = gather(particles.wall_planes, system.pairs.idx)
+    boundary = gather(particles.wall | particles.dummy, system.pairs.idx)
     if porous:
         a_p = pore_pressure_acceleration(
-            system.pairs, p, rho, params.mass, params.density, system.extended, system.offset, planes
+            system.pairs, p, rho, params.mass, params.density, system.extended, system.offset, planes, boundary
         )
     else:
-        a_p = pressure_acceleration(system.pairs, p, rho, params.mass, system.extended, system.offset, planes)
+        a_p = pressure_acceleration(system.pairs, p, rho, params.mass, system.extended, system.offset, planes, boundary)
     a_p = a_p / local.gradient_factor[:, None]
     inertia = params.density if porous else None
     a_s, ok = renormalised_pressure_acceleration(

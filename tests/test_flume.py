@@ -83,6 +83,58 @@ def test_slope_boundary_is_smooth_and_lies_in_rows_parallel_to_it(name):
     np.testing.assert_allclose(gaps, ax, rtol=1e-9)
 
 
+@pytest.mark.parametrize("name", ["steep-solid", "mild-solid"])
+def test_boundary_rows_run_evenly_from_the_bed_through_the_toe_onto_the_slope(name):
+    """Each wall and dummy row (distance (k + 1/2) az behind the bed or the slope) continues through the
+    toe with no gap or overlap: consecutive particles ax apart along it, a kinked row's chord no shorter
+    than ax cos(theta / 2) (theta the slope angle). As built before, the wall row had a gap of 1.66 ax at
+    the steep toe (dp = 0.01 m), into which the initial relaxation drew a fluid particle."""
+    dp = 0.02
+    lay = build_layout(load_scene(name, dp=dp))
+    beach = lay.beach
+    az = lay.built["still_depth"] / round(lay.built["still_depth"] / lattice_spacing(dp, "hexagonal")[1])
+    ax = dp**2 / az
+    toe = np.array([beach.toe_x, 0.0])
+    theta = np.arctan(1.0 / beach.slope_cot)
+    end = np.array([beach.end_x, (beach.end_x - beach.toe_x) / beach.slope_cot])
+    solid = lay.position[lay.kind != Kind.FLUID]
+    solid = solid[(np.linalg.norm(solid - toe, axis=1) < 0.15) & (solid[:, 0] > toe[0] - 0.15)]
+    # Distance behind the polyline bed -> toe -> slope (to the toe itself in the wedge between the normals).
+    rel = solid - toe
+    along_slope = rel @ (end - toe) / np.linalg.norm(end - toe)
+    depth = np.where(
+        solid[:, 0] <= toe[0],
+        -solid[:, 1],
+        np.where(along_slope >= 0, -beach.distance(solid), np.linalg.norm(rel, axis=1)),
+    )
+    depth = depth / az
+    rows = np.round(depth - 0.5)
+    np.testing.assert_allclose(depth, rows + 0.5, atol=1e-6)
+    tangent = np.array([np.cos(theta / 2), np.sin(theta / 2)])
+    for k in range(int(rows.max()) + 1):
+        row = solid[rows == k]
+        row = row[np.argsort(row @ tangent)]
+        gaps = np.linalg.norm(np.diff(row, axis=0), axis=1) / ax
+        assert gaps.max() <= 1.0 + 1e-9, (k, gaps.max())
+        assert gaps.min() >= np.cos(theta / 2) - 1e-9, (k, gaps.min())
+
+
+def test_water_at_rest_over_the_toe_of_the_slope_is_in_balance():
+    """Water at rest in the steep flume: hydrostatic pressure balances gravity, so the water should not
+    accelerate. Over the first 40 steps from rest (dp = 0.02 m) the fluid within 0.1 m of the toe
+    accelerates at 0.75 m/s^2 at most (measured; 0.18 over the flat bed). Bound 0.1 g: when the
+    wall-plane form of the pressure gradient also acted beside the toe, where the bed's and the slope's
+    lattices meet, it was 4.9 m/s^2 (RMS 1.3), and the water there ran at 0.2 - 0.5 m/s within 1 s."""
+    scene = load_scene("steep-solid", dp=0.02, height_ratio=1e-9, t_end=0.01, output_interval=0.0025)
+    frames = isph.run(scene).frames
+    first, last = frames[1], frames[-1]
+    accel = (np.asarray(last.velocity) - np.asarray(first.velocity)) / (last.time - first.time)
+    pos, fluid = np.asarray(last.position), np.asarray(last.kind) == Kind.FLUID
+    near = fluid & (np.hypot(pos[:, 0] - scene.geometry.flat_length, pos[:, 1]) < 0.1)
+    assert near.sum() > 20
+    assert np.abs(np.hypot(*accel[near].T)).max() < 0.1 * 9.81
+
+
 @pytest.mark.parametrize("generation", ["paddle", "profile"])
 def test_water_beside_the_slope_has_full_supports_and_no_overlaps(generation):
     """Where the lattice turned along the slope meets the scene lattice the initial relaxation

@@ -220,16 +220,33 @@ def inside_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return inside
 
 
-def wall_planes(points: np.ndarray, vertices: np.ndarray, dp: float) -> np.ndarray:
+def wall_planes(points: np.ndarray, vertices: np.ndarray, dp: float, reach: float) -> np.ndarray:
     """``[m, 2, 2]``: the unit normals (into the water) of the walls of the polyline nearest to each point.
 
     A point behind the middle of a wall has that wall's normal and a zero
-    second one. A point in the block behind a corner of the water (a tank's
-    bottom corners, a slope's toe), whose nearest point of the polyline is the
-    vertex, lies behind both walls meeting there and gets both normals. The
-    solid there is the union of the two walls' half planes, which
+    second one. A point in the block behind a right-angled corner of the
+    water (a tank's bottom corners), whose nearest point of the polyline is
+    the vertex, lies behind both walls meeting there and gets both normals.
+    The solid there is the union of the two walls' half planes, which
     :func:`isph_jax.pressure.off_plane_part` uses (see there). The polyline
     runs as in :func:`container`, the water on its left.
+
+    Points within ``reach`` of either end of a sloping segment (a slope's toe,
+    its top) get no planes. There the scene lattice and the lattice turned
+    along the slope meet (:func:`toe_rows`), the boundary is not one lattice
+    of plane walls, and ``off_plane_part`` leaves the rows that see these
+    particles alone. Measured on the steep slope's toe (water at rest,
+    dp = 0.02 m, acceleration from the 1st to the 40th step, fluid within
+    0.1 m of the toe): up to 4.9 m/s^2 (RMS 1.31) with the nearest walls'
+    normals as above, 8.0 (2.74) with the normals of every wall's half plane
+    a point lies in (inclusion and exclusion, exact in the continuum but not
+    on two lattices), 0.75 (0.45) without planes here, against 0.18 (0.10)
+    over the flat bed; fading the planes out over 0.1 - 0.2 m instead gave
+    5.8 - 2.1 m/s^2 where the fade is, since the sum along a wall of a
+    weighted lattice is the weight's gradient. Running 1 s from rest
+    (dp = 0.01 m, with the rows of :func:`toe_rows`) the water within 0.15 m
+    of the toe then stays below 0.1 m/s (0.03 - 0.09 m/s after 0.1 s),
+    against 0.34 - 0.78 m/s before.
     """
     _, dist = _segment_projections(points, vertices)
     normal = np.array([-_segment_frame(a, b)[2] for a, b in itertools.pairwise(vertices)])
@@ -238,6 +255,10 @@ def wall_planes(points: np.ndarray, vertices: np.ndarray, dp: float) -> np.ndarr
     first = np.argsort(~nearest, axis=1, kind="stable")[:, :2]
     planes = np.zeros((len(points), 2, 2))
     planes[:, : first.shape[1]] = normal[first] * np.take_along_axis(nearest, first, axis=1)[..., None]
+    for a, b in itertools.pairwise(vertices):
+        if is_sloping(a, b, dp):
+            for end in (a, b):
+                planes[np.linalg.norm(points - end, axis=1) < reach] = 0.0
     return planes
 
 
@@ -275,9 +296,23 @@ def container(vertices: np.ndarray, dp: float, h: float, arrangement: str, spaci
     pts = lattice_fill(lo[0], hi[0], lo[1], top, dp, arrangement, (ax, az))
     cover = turned_reach(h, dp, az)
     turned = []
-    for a, b in sloping_segments(vertices, dp):
-        pts = pts[~beside_segment(pts, a, b, cover)]
-        turned.append(slope_lattice(a, b, cover, arrangement, (ax, az)))
+    for i, (a, b) in enumerate(itertools.pairwise(vertices)):
+        if not is_sloping(a, b, dp):
+            continue
+        beside = beside_segment(pts, a, b, cover)
+        if i > 0 and rises_from_bed(vertices[i - 1], a, b, az):
+            # The rows within the band continue the bed's rows through the toe; of those
+            # rows the scene lattice keeps only the part before the corner.
+            rows, row_z, row_end = toe_rows(a, b, cover, arrangement, (ax, az))
+            row = np.abs(pts[:, 1, None] - row_z[None, :]) < 0.25 * az
+            in_row = row.any(axis=1)
+            end = np.where(in_row, row_end[np.argmax(row, axis=1)], np.inf)
+            ahead = in_row & (pts[:, 0] >= end - 1e-9 * dp) & (pts[:, 0] < b[0] + cover)
+            pts = pts[~(ahead | (beside & ~in_row))]
+            turned.append(rows)
+        else:
+            pts = pts[~beside]
+            turned.append(slope_lattice(a, b, cover, arrangement, (ax, az)))
     if turned:
         # Where the turned and the scene lattice meet (the edge of the band, the wedge
         # under a slope's toe) a scene point too close to a turned one goes.
@@ -289,12 +324,76 @@ def container(vertices: np.ndarray, dp: float, h: float, arrangement: str, spaci
     nearest, dist = nearest_on_polyline(pts, vertices)
     solid = ~inside & (dist < band)
     layer = np.where(dist[solid] < dp, 0, 1)
-    return pts[inside], pts[solid], layer, nearest[solid], wall_planes(pts[solid], vertices, dp)
+    return pts[inside], pts[solid], layer, nearest[solid], wall_planes(pts[solid], vertices, dp, band + 0.5 * dp)
+
+
+def is_sloping(a: np.ndarray, b: np.ndarray, dp: float) -> bool:
+    """Whether the segment a -> b is neither horizontal nor vertical."""
+    return bool(np.all(np.abs(b - a) > 1e-9 * dp))
 
 
 def sloping_segments(vertices: np.ndarray, dp: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """The segments ``(a, b)`` of the polyline that are neither horizontal nor vertical."""
-    return [(a, b) for a, b in itertools.pairwise(vertices) if np.all(np.abs(b - a) > 1e-9 * dp)]
+    return [(a, b) for a, b in itertools.pairwise(vertices) if is_sloping(a, b, dp)]
+
+
+def rises_from_bed(before: np.ndarray, a: np.ndarray, b: np.ndarray, az: float) -> bool:
+    """Whether a -> b is a slope rising from a horizontal bed ``before -> a`` (water above, left to right)
+    at the height of a boundary between two lattice rows (z = k az), as at a flume's toe."""
+    rows = a[1] / az
+    return bool(
+        abs(before[1] - a[1]) <= 1e-9 * az
+        and before[0] < a[0]
+        and b[0] > a[0]
+        and b[1] > a[1]
+        and abs(rows - round(rows)) < 1e-6
+    )
+
+
+def toe_rows(a: np.ndarray, b: np.ndarray, band: float, arrangement: str, spacing):
+    """The lattice turned along a slope that rises from a horizontal bed at its toe ``a``.
+
+    Like :func:`slope_lattice` (rows parallel to the slope at ``d = (k +
+    1/2) az`` on either side, ``band / az`` of them), but each row continues
+    the bed's row at the same distance ``d`` through the corner, a particle
+    every ``ax`` along it, in the bed row's phase: under the bed (the solid
+    side, where the two walls' offset lines part) the row follows the arc of
+    radius d around the toe between the bed's and the slope's normals; above
+    it (the water side, where they cross) the row turns at the crossing, ``d
+    tan(theta / 2)`` before the toe along the bed and after it along the slope
+    (theta the slope angle). The wall row, and each dummy row behind it, is
+    then evenly spaced from the bed onto the slope: no gap or overlap at the
+    toe, whose solid wedge is otherwise left with a hole where the two
+    lattices meet (measured at dp = 0.01 m on the steep slope: 1.66 ax
+    between the wall particles at the toe, and the fluid relaxed into it).
+
+    Returns ``(points [m, 2], row_z [r], row_end [r])``: the turned points and,
+    for each of the r rows, the height of the bed's row it continues and the
+    x from which that row's scene-lattice points are replaced.
+    """
+    ax, az = spacing
+    length, t, n = _segment_frame(a, b)
+    theta = math.atan2(t[1], t[0])
+    rows = round(band / az)
+    points, row_z, row_end = [], [], []
+    for k in range(-rows, rows):
+        d = (k + 0.5) * az  # > 0 behind the wall (solid side)
+        z = a[1] - d
+        lattice_row = round(z / az - 0.5)
+        off = 0.5 if arrangement == "square" else (0.25 if lattice_row % 2 == 0 else 0.75)
+        x_end = a[0] if d > 0 else a[0] + d * math.tan(0.5 * theta)
+        last = (math.ceil(x_end / ax - off - 1e-9) - 1 + off) * ax  # the bed row's last point before x_end
+        turn = abs(d) * theta if d > 0 else 0.0
+        u = (last - x_end) + ax * np.arange(1, math.ceil((length + turn) / ax) + 2)
+        on_arc = u < turn
+        phi = u[on_arc] / d
+        arc = a + d * np.stack([np.sin(phi), -np.cos(phi)], axis=1)
+        s = u[~on_arc] - turn if d > 0 else u - d * math.tan(0.5 * theta)
+        s = s[s < length]
+        points += [arc, a + s[:, None] * t + d * n]
+        row_z.append(z)
+        row_end.append(x_end)
+    return np.concatenate(points), np.array(row_z), np.array(row_end)
 
 
 def turned_reach(h: float, dp: float, az: float) -> float:
