@@ -24,12 +24,13 @@ from isph_jax.runup import LAW_NAMES
 
 UNDER_RESOLVED = "runup not converged at dp = 0.01 m; measured {} against the law (benchmarks/runup_laws.py)"
 CASES = [
-    # +9.0 % (R/h0 0.256 against 0.235, 4,501 steps, 1,133 s on shared cores) on 2026-12-19 with the wall-plane
-    # form of the pressure gradient, `benchmarks/runup_laws.py --cases steep:0.1` (the same run); +25.0 % before
-    # it, when the wall lattice held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
+    # +6.6 % (R/h0 0.250 against 0.235) on 2026-12-20 with even boundary rows through the toe and no wall-plane
+    # form beside it; +9.0 % (0.256) before, with the wall-plane form of the pressure gradient everywhere
+    # (`benchmarks/runup_laws.py --cases steep:0.1`, the same run); +25.0 % before that, when the wall lattice
+    # held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
     ("steep-solid", 0.1, "li_raichlen"),
-    # -0.7 % (R/h0 0.435 against 0.438) on 2026-12-19 before the wall-plane form of the pressure gradient;
-    # -3.3 % before the spread test of the free surface.
+    # -10.1 % (R/h0 0.393 against 0.438) on 2026-12-20 (toe rows); -8.4 % (0.401) before; -0.7 % (0.435) before
+    # the wall-plane form of the pressure gradient; -3.3 % before the spread test of the free surface.
     ("steep-solid", 0.163, "li_raichlen"),
     pytest.param(
         "steep-solid",
@@ -39,8 +40,9 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=UNDER_RESOLVED.format(
-                "-21.2 % (R/h0 0.600 against 0.761, 2026-12-19, with the wall-plane form of the pressure gradient; "
-                "-18.1 % before it, -18.8 % before the spread test of the free surface, "
+                "-23.7 % (R/h0 0.580 against 0.761, 2026-12-20, with even boundary rows through the toe and no "
+                "wall-plane form beside it; -21.2 % before, with the wall-plane form of the pressure gradient "
+                "everywhere; -18.1 % before it, -18.8 % before the spread test of the free surface, "
                 "-17.9 % before the dry walls became Dirichlet in wall rows, -16.9 % before the dry-wall change, "
                 "-20.6 % on the staircase wall before that)"
             ),
