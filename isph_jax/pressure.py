@@ -281,8 +281,9 @@ def off_plane_part(grad_w, planes, boundary) -> jnp.ndarray:
     planes ``[n, c, 2, 2]``: the :func:`~isph_jax.scene.build.wall_planes` of
     each neighbour (zero for fluid neighbours and padding, which makes the
     result zero there); boundary ``[n, c]`` bool: which neighbours are wall or
-    dummy particles (None: every row as if all its boundary neighbours had planes). Behind one plane wall this is the part of the kernel
-    gradient along the wall. In the block behind a corner of the water the
+    dummy particles (None: every row as if its boundary neighbours all had
+    planes). Behind one plane wall this is the part of the kernel gradient
+    along the wall. In the block behind a corner of the water the
     solid is the union of two half planes, each of whose kernel-gradient sums is
     normal to its wall; ``sum_k (g . n_k) n_k - (K - 1) g`` counts such a
     particle in both and takes the overlap off once (for a right-angled corner
@@ -301,10 +302,10 @@ def off_plane_part(grad_w, planes, boundary) -> jnp.ndarray:
     along = jnp.einsum("nca,ncka->nck", grad_w, planes)
     projected = jnp.einsum("nck,ncka->nca", along, planes)
     count = jnp.sum(jnp.any(planes != 0, axis=-1), axis=-1)
-    if boundary is None:
-        return count.astype(grad_w.dtype)[..., None] * grad_w - projected
-    plane_rows = ~jnp.any(boundary & (count == 0), axis=1)
     part = count.astype(grad_w.dtype)[..., None] * grad_w - projected
+    if boundary is None:
+        return part
+    plane_rows = ~jnp.any(boundary & (count == 0), axis=1)
     return jnp.where(plane_rows[:, None, None], part, 0.0)
 
 
