@@ -48,7 +48,8 @@ CASES = [
             ),
         ),
     ),
-    # +0.9 % (R/h0 0.423 against 0.419, 2026-12-19, 1,958 s on one core) with free-surface flags for particles
+    # -14.2 % (R/h0 0.360 against 0.419, 2026-12-20) with even boundary rows through the toe and no wall-plane
+    # form beside it; +0.9 % (0.423, 2026-12-19, 1,958 s on one core) with free-surface flags for particles
     # nothing holds up; the build before stopped at 4.75 s (a particle out through the bottom at 267 m/s), and
     # -23.9 % (R/h0 0.319, 2026-12-18) before the wall-plane form of the pressure gradient.
     ("mild-solid", 0.188, "synolakis_breaking"),
@@ -59,7 +60,10 @@ CASES = [
         marks=pytest.mark.xfail(
             strict=True,
             raises=isph.SimulationError,
-            reason="known: with the free-surface flag for droplets nothing holds up the run stops at step 7356, "
+            reason="known: with even boundary rows through the toe the run stops at step 9301, t = 7.78 s "
+            "(2026-12-20, `isph-jax run mild-solid --set dp=0.01`), a swash particle at x = 6.96 m solved to -6.5 "
+            "then -15.5 kPa and was thrown out through the top of the domain at 70 m/s (R/h0 = 0.468 up to then, "
+            "-11.5 %); before it, with the free-surface flag for droplets nothing holds up, at step 7356, "
             "t = 6.03 s (2026-12-19, 1,573 s on one core), a particle out through the bottom of the domain at "
             "(-544, -1110) m/s from x = 6.56 m; without that flag, with the wall-plane form of the pressure gradient, the run "
             "stopped at step 9562, t = 7.18 s (1,406 s), a particle thrown out through the top of the domain "
