@@ -132,7 +132,7 @@ def test_water_at_rest_over_the_toe_of_the_slope_is_in_balance():
     pos, fluid = np.asarray(last.position), np.asarray(last.kind) == Kind.FLUID
     near = fluid & (np.hypot(pos[:, 0] - scene.geometry.flat_length, pos[:, 1]) < 0.1)
     assert near.sum() > 20
-    assert np.abs(np.hypot(*accel[near].T)).max() < 0.1 * 9.81
+    assert np.hypot(*accel[near].T).max() < 0.1 * 9.81
 
 
 @pytest.mark.parametrize("generation", ["paddle", "profile"])

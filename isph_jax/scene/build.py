@@ -233,7 +233,7 @@ def wall_planes(points: np.ndarray, vertices: np.ndarray, dp: float, reach: floa
 
     Points within ``reach`` of either end of a sloping segment (a slope's toe,
     its top) get no planes. There the scene lattice and the lattice turned
-    along the slope meet (:func:`toe_rows`), the boundary is not one lattice
+    along the slope meet (:func:`slope_lattice`), the boundary is not one lattice
     of plane walls, and ``off_plane_part`` leaves the rows that see these
     particles alone. Measured on the steep slope's toe (water at rest,
     dp = 0.02 m, acceleration from the 1st to the 40th step, fluid within
@@ -244,7 +244,7 @@ def wall_planes(points: np.ndarray, vertices: np.ndarray, dp: float, reach: floa
     over the flat bed; fading the planes out over 0.1 - 0.2 m instead gave
     5.8 - 2.1 m/s^2 where the fade is, since the sum along a wall of a
     weighted lattice is the weight's gradient. Running 1 s from rest
-    (dp = 0.01 m, with the rows of :func:`toe_rows`) the water within 0.15 m
+    (dp = 0.01 m, with the rows of :func:`slope_lattice`) the water within 0.15 m
     of the toe then stays below 0.1 m/s (0.03 - 0.09 m/s after 0.1 s),
     against 0.34 - 0.78 m/s before.
     """
@@ -299,23 +299,20 @@ def container(vertices: np.ndarray, dp: float, h: float, arrangement: str, spaci
     for i, (a, b) in enumerate(itertools.pairwise(vertices)):
         if not is_sloping(a, b, dp):
             continue
-        beside = beside_segment(pts, a, b, cover)
-        if i > 0 and rises_from_bed(vertices[i - 1], a, b, az):
-            # The rows within the band continue the bed's rows through the toe; of those
-            # rows the scene lattice keeps only the part before the corner.
-            rows, row_z, row_end = toe_rows(a, b, cover, arrangement, (ax, az))
-            row = np.abs(pts[:, 1, None] - row_z[None, :]) < 0.25 * az
-            in_row = row.any(axis=1)
-            end = np.where(in_row, row_end[np.argmax(row, axis=1)], np.inf)
-            ahead = in_row & (pts[:, 0] >= end - 1e-9 * dp) & (pts[:, 0] < b[0] + cover)
-            pts = pts[~(ahead | (beside & ~in_row))]
-            turned.append(rows)
-        else:
-            pts = pts[~beside]
-            turned.append(slope_lattice(a, b, cover, arrangement, (ax, az)))
+        if i == 0 or not rises_from_bed(vertices[i - 1], a, b, az):
+            raise ValueError(f"a sloping wall must rise from a horizontal bed (segment {a} -> {b})")
+        # The rows within the band continue the bed's rows through the toe; of those
+        # rows the scene lattice keeps only the part before the corner.
+        rows, row_z, row_end = slope_lattice(a, b, cover, arrangement, (ax, az))
+        row = np.abs(pts[:, 1, None] - row_z[None, :]) < 0.25 * az
+        in_row = row.any(axis=1)
+        end = np.where(in_row, row_end[np.argmax(row, axis=1)], np.inf)
+        ahead = in_row & (pts[:, 0] >= end - 1e-9 * dp) & (pts[:, 0] < b[0] + cover)
+        pts = pts[~(ahead | (beside_segment(pts, a, b, cover) & ~in_row))]
+        turned.append(rows)
     if turned:
-        # Where the turned and the scene lattice meet (the edge of the band, the wedge
-        # under a slope's toe) a scene point too close to a turned one goes.
+        # Where the turned and the scene lattice meet (the edge of the band, a slope's
+        # top) a scene point too close to a turned one goes.
         extra = np.concatenate(turned)
         closest = np.where(inside_polygon(pts, vertices), SEAM_DP, SEAM_SOLID_DP) * dp
         pts = pts[cKDTree(extra).query(pts)[0] >= closest]
@@ -350,14 +347,16 @@ def rises_from_bed(before: np.ndarray, a: np.ndarray, b: np.ndarray, az: float) 
     )
 
 
-def toe_rows(a: np.ndarray, b: np.ndarray, band: float, arrangement: str, spacing):
-    """The lattice turned along a slope that rises from a horizontal bed at its toe ``a``.
+def slope_lattice(a: np.ndarray, b: np.ndarray, band: float, arrangement: str, spacing):
+    """The scene lattice turned to follow a slope a -> b that rises from a horizontal bed at its toe ``a``.
 
-    Like :func:`slope_lattice` (rows parallel to the slope at ``d = (k +
-    1/2) az`` on either side, ``band / az`` of them), but each row continues
-    the bed's row at the same distance ``d`` through the corner, a particle
-    every ``ax`` along it, in the bed row's phase: under the bed (the solid
-    side, where the two walls' offset lines part) the row follows the arc of
+    Rows parallel to the slope at ``d = (k + 1/2) az`` on either side of it,
+    ``band / az`` of them, points ``ax`` apart along each: the arrangement of
+    the rows along a horizontal bed, so that a particle beside the slope sees
+    the support it would see beside the bed. Each row continues the bed's
+    row at the same distance ``d`` through the corner, in the bed row's
+    phase: under the bed (the solid side, where the two walls' offset lines
+    part) the row follows the arc of
     radius d around the toe between the bed's and the slope's normals; above
     it (the water side, where they cross) the row turns at the crossing, ``d
     tan(theta / 2)`` before the toe along the bed and after it along the slope
@@ -416,27 +415,6 @@ def beside_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray, band: float
     return (along >= 0.0) & (along < length) & (np.abs(rel @ n) < band)
 
 
-def slope_lattice(a: np.ndarray, b: np.ndarray, band: float, arrangement: str, spacing) -> np.ndarray:
-    """The scene lattice turned to follow the sloping segment a -> b, ``band / az`` rows on either side of it.
-
-    Rows parallel to the segment at ``d = (k + 1/2) az`` from it, points
-    ``ax`` apart along it (hexagonal rows alternate offsets ax/4 and 3 ax/4,
-    as in :func:`lattice_fill`), from a up to b: the same arrangement as
-    along a horizontal bed, so that a particle beside the slope sees the
-    support it would see beside the bed.
-    """
-    ax, az = spacing
-    length, t, n = _segment_frame(a, b)
-    rows = round(band / az)
-    k = np.arange(-rows, rows)
-    j = np.arange(0, math.ceil(length / ax) + 1)
-    K, J = np.meshgrid(k, j, indexing="ij")
-    off = 0.5 if arrangement == "square" else np.where(K % 2 == 0, 0.25, 0.75)
-    s, d = ((J + off) * ax).ravel(), ((K + 0.5) * az).ravel()
-    keep = s < length
-    return a + s[keep, None] * t + d[keep, None] * n
-
-
 def near_regions(points: np.ndarray, polygons, tol: float) -> np.ndarray:
     """``[n]`` bool: points inside any of the closed ``polygons`` or within ``tol`` of one."""
     hit = np.zeros(len(points), bool)
@@ -451,7 +429,7 @@ SEAM_DP = 0.5
 (:func:`container`); the initial relaxation then evens the seam out (measured at dp = 0.02 m:
 kernel sums of the fluid within 1.2 % of a full lattice, against up to 25 % as built)."""
 SEAM_SOLID_DP = 0.75
-"""The same for boundary points, which do not move (the wedge under a slope's toe)."""
+"""The same for boundary points, which do not move (the edge of the band, a slope's top)."""
 OVERLAP_DP = 0.8
 """Where the clear-water and porous lattices meet, a clear-lattice particle
 closer than this many dp to a porous-lattice particle is dropped (the two
