@@ -223,6 +223,7 @@ def prepare(scene: Scene) -> Simulation:
         ppe_maxiter=scene.numerics.ppe_maxiter,
         paddle=None if layout.paddle is None else scene.wave.paddle_motion,
         porous=None if layout.porous is None else scene.porous.drag_weight,
+        surface_suction=bool(scene.numerics.surface_suction),
     )
     offset = layout.surface - layout.position
     depth = np.linalg.norm(offset, axis=1)

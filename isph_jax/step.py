@@ -53,7 +53,9 @@ class StepConfig:
     ``"linear"``, see :mod:`isph_jax.wavemaker`), or None for no paddle;
     porous: how the Ergun drag is weighted (``"local"``, ``"indicator"`` or ``"interior"``,
     see :mod:`isph_jax.physics.resistance`), or None for a scene without a
-    porous medium (no porosity, no drag compiled in).
+    porous medium (no porosity, no drag compiled in); surface_suction: keep
+    the negative pressures the PPE gives rows whose support reaches the free
+    surface (False: they are set to zero, see :func:`pressure_solve`).
     """
 
     neighbours: NeighbourSpec
@@ -61,6 +63,7 @@ class StepConfig:
     ppe_maxiter: int
     paddle: str | None = None
     porous: str | None = None
+    surface_suction: bool = False
 
 
 class StepInfo(NamedTuple):
@@ -97,7 +100,8 @@ class PressureSystem(NamedTuple):
     Dirichlet P = 0); extended ``[n, c]`` bool: the pairs whose neighbour enters
     through the hydrostatic extension of the row's pressure (dummies in every row,
     dry walls in fluid rows); offset ``[n, c]`` pressure of an extended neighbour
-    relative to the row particle.
+    relative to the row particle; truncated ``[n]`` bool: the particles whose
+    support reaches a free-surface particle (and those on it).
     """
 
     pairs: Pairs
@@ -107,6 +111,7 @@ class PressureSystem(NamedTuple):
     surface: jnp.ndarray
     extended: jnp.ndarray
     offset: jnp.ndarray
+    truncated: jnp.ndarray
 
 
 def paddle_motion(config: StepConfig, t, particles: Particles, params: Params):
@@ -220,13 +225,28 @@ def pressure_system(
     # An extended neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
     g_eff = gather(params.gravity - body_accel, idx)
     offset = jnp.where(extended, params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)
-    return PressureSystem(pairs, coeff, source, ~dummy & ~dry & ~surface, surface, extended, offset)
+    return PressureSystem(pairs, coeff, source, ~dummy & ~dry & ~surface, surface, extended, offset, truncated)
 
 
 def pressure_solve(
     config: StepConfig, system: PressureSystem, p0, r_star, particles: Particles, params: Params, body_accel
 ):
-    """Step 5: CG solve from ``p0``; dummies then take their wall pressure. Returns ``(p, residual)``."""
+    """Step 5: CG solve from ``p0``; dummies then take their wall pressure. Returns ``(p, residual)``.
+
+    Unless ``config.surface_suction``, a negative pressure in a row whose support
+    reaches the free surface (``system.truncated``) is set to zero before the
+    dummies take theirs; ``residual`` is that of the linear solve. Like the
+    density deficit there (:func:`~isph_jax.pressure.ppe_source`), suction
+    beside the surface comes from the cut support rather than from the flow,
+    and the symmetric gradient turns it into attraction (tensile instability):
+    on the 1:20 slope (H/h0 = 0.28, dp = 0.01 m, t = 7.72 s) eight swash
+    particles on the wall, clumped to 0.1 - 0.3 dp apart (summation-density
+    ratio 1.5 - 2), flickered between the Dirichlet P = 0 and rows solved to
+    -28 kPa and then -0.5 MPa as their spread crossed its threshold, and two
+    of them left at 60 - 70 m/s; with the clamp the same 0.04 s from the same
+    state stayed below 1.7 m/s. In 2 cm of swash the hydrostatic pressure is
+    0.2 kPa, so the clamp holds back no pressure the flow needs.
+    """
     dummy = particles.dummy
     solved = solve_pressure(
         system.pairs,
@@ -239,7 +259,10 @@ def pressure_solve(
         params.ppe_tol,
         config.ppe_maxiter,
     )
-    p = dummy_pressure(solved.pressure, particles.mirror, dummy, r_star, params.density, params.gravity - body_accel)
+    p = solved.pressure
+    if not config.surface_suction:
+        p = jnp.where(system.truncated, jnp.maximum(p, 0.0), p)
+    p = dummy_pressure(p, particles.mirror, dummy, r_star, params.density, params.gravity - body_accel)
     return p, solved.residual
 
 

@@ -98,3 +98,43 @@ def test_dry_walls_continue_fluid_rows_and_anchor_wall_rows():
     _, label = connected_components(coo_matrix((np.ones(both.sum()), (rows[both], j[both])), shape=(n, n)))
     anchor = coupled & unknown[:, None] & ~unknown[j]
     assert set(label[unknown]) <= set(label[rows[anchor]])
+
+
+def test_suction_beside_the_free_surface_is_set_to_zero_and_nothing_else_changes():
+    """The top of a water column moving apart (div u* > 0 under the surface) solves to suction there.
+
+    By default (``numerics.surface_suction = false``) the rows whose support reaches a free-surface
+    particle keep max(P, 0) of the linear solve; every other row keeps the solve's pressure exactly.
+    """
+    import dataclasses
+
+    from isph_jax.neighbours import update
+    from isph_jax.physics.porosity import local_medium
+    from isph_jax.step import pressure_solve, pressure_system
+
+    sim, _ = _small()
+    p, params, st = sim.particles, sim.params, sim.state
+    assert not sim.config.surface_suction
+    idx, _, _ = update(st.position, sim.config.neighbours)
+    local = local_medium(None, st.position, params, None, p.fluid)
+    dt = jnp.asarray(2.5e-4)
+    z = st.position[:, 1]
+    top = jnp.max(jnp.where(p.fluid, z, -jnp.inf))
+    # The top 0.02 m stretch upwards at 20 1/s (u_z = 0 below, growing to 0.4 m/s at the top).
+    u_z = 20.0 * jnp.maximum(z - (top - 0.02), 0.0)
+    u_star = jnp.where(p.fluid[:, None], jnp.stack([jnp.zeros_like(z), u_z], axis=1) + dt * params.gravity, 0.0)
+    zero = jnp.zeros_like(st.position)
+    system = pressure_system(sim.config, st.position, u_star, idx, local, p, params, dt, zero)
+    solve = {
+        keep: pressure_solve(
+            dataclasses.replace(sim.config, surface_suction=keep), system, st.pressure, st.position, p, params, zero
+        )
+        for keep in (True, False)
+    }
+    kept, clamped = (np.asarray(solve[k][0]) for k in (True, False))
+    truncated, dummy = np.asarray(system.truncated), np.asarray(p.dummy)
+    rows = truncated & ~dummy
+    assert (kept[rows] < -10.0).sum() >= 5  # tens of Pa of suction under the stretching surface
+    np.testing.assert_array_equal(clamped[rows], np.maximum(kept[rows], 0.0))
+    np.testing.assert_array_equal(clamped[~truncated & ~dummy], kept[~truncated & ~dummy])
+    assert float(solve[True][1]) == float(solve[False][1])  # the residual is the linear solve's

@@ -192,6 +192,13 @@ COMMON_FIELDS: Mapping[str, tuple[Field, ...]] = MappingProxyType(
                 "(see physics.free_surface.position_divergence); 0 = density criterion only",
                 bounds=Range(0, 2),
             ),
+            Field(
+                "surface_suction",
+                "bool",
+                False,
+                "keep negative pressures in rows whose support reaches the free surface "
+                "(false: set to 0, as tensile suction from the cut support; see step.pressure_solve)",
+            ),
             Field("cfl", "float", 0.2, "CFL (advective) time-step factor", bounds=UNIT_OPEN_CLOSED),
             Field("force_factor", "float", 0.25, "body-force time-step factor", bounds=UNIT_OPEN_CLOSED),
             Field("viscous_factor", "float", 0.125, "viscous time-step factor", bounds=UNIT_OPEN_CLOSED),
