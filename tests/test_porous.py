@@ -291,9 +291,10 @@ def test_porous_still_water_runs_clean(porous_still_water):
     strict=True,
     raises=AssertionError,
     reason="the pressure sits below hydrostatic by a nearly uniform offset: measured after 1 s at dp = 0.01 m, "
-    "pressure RMS 2.4 % of rho g h0 inside the block and 3.1 % outside (2.1 / 2.7 % before the wall-plane form of "
+    "pressure RMS 2.3 % of rho g h0 inside the block and 3.0 % outside, RMS speed 0.023 m/s (2026-12-20, with no "
+    "suction next to the free surface; 2.4 / 3.1 % and 0.019 m/s before, 2.1 / 2.7 % before the wall-plane form of "
     "the pressure gradient), the mean outside -3.0 % (-1.8 % to -3.0 % over the frames at 0.1 s intervals, measured "
-    "before it); RMS speed 0.019 m/s. The Dirichlet P = 0 at the surface particles' "
+    "before it). The Dirichlet P = 0 at the surface particles' "
     "centres, half a row below the water line, accounts for 1.4 % (clear) to 2.1 % (medium) of it",
 )
 def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porous_still_water, validation):
