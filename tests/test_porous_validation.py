@@ -88,8 +88,9 @@ def test_steep_porous_beach_at_the_permeability_extremes_runs_clean(permeability
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
-    reason="known: R/h0 = 0.026 / 0.077 / 0.050 at Kp = 1.21e-10 / 3.02e-7 / 1.21e-4 m^2 (2026-12-19; 0.023 / 0.077 / "
-    "0.048 on the build before the wall-plane gradient, 0.021 / 0.004 / 0.032 when recorded on 2026-12-15): at "
+    reason="known: R/h0 = 0.033 / 0.068 / 0.021 at Kp = 1.21e-10 / 3.02e-7 / 1.21e-4 m^2 (2026-12-20, with no suction "
+    "next to the free surface; 0.026 / 0.077 / 0.050 on 2026-12-19, 0.023 / 0.077 / 0.048 on the build before the "
+    "wall-plane gradient, 0.021 / 0.004 / 0.032 when recorded on 2026-12-15): at "
     "Kp = 3.02e-7 the shoreline particle starts 0.013 m below h0 and reaches 0.016 m above it at 0.66 s, a swing of "
     "one spacing for a 2 mm wave. The water at the beach's face runs at 0.1 - 0.5 m/s within 0.1 s (the wave moves "
     "it at 0.014 m/s), on this build as on the commits before and after 5f29ea3, where a bisection pointed (0.002 "

@@ -24,12 +24,14 @@ from isph_jax.runup import LAW_NAMES
 
 UNDER_RESOLVED = "runup not converged at dp = 0.01 m; measured {} against the law (benchmarks/runup_laws.py)"
 CASES = [
-    # +6.6 % (R/h0 0.250 against 0.235) on 2026-12-20 with even boundary rows through the toe and no wall-plane
-    # form beside it; +9.0 % (0.256) before, with the wall-plane form of the pressure gradient everywhere
-    # (`benchmarks/runup_laws.py --cases steep:0.1`, the same run); +25.0 % before that, when the wall lattice
+    # +12.6 % (R/h0 0.264 against 0.235) on 2026-12-20 with no suction next to the free surface; +6.6 % (0.250)
+    # before, with even boundary rows through the toe and no wall-plane form beside it; +9.0 % (0.256) before,
+    # with the wall-plane form of the pressure gradient everywhere (`benchmarks/runup_laws.py --cases steep:0.1`,
+    # the same run); +25.0 % before that, when the wall lattice
     # held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
     ("steep-solid", 0.1, "li_raichlen"),
-    # -10.1 % (R/h0 0.393 against 0.438) on 2026-12-20 (toe rows); -8.4 % (0.401) before; -0.7 % (0.435) before
+    # -9.9 % (R/h0 0.394 against 0.438) on 2026-12-20 with no suction next to the free surface; -10.1 % (0.393)
+    # with the toe rows; -8.4 % (0.401) before; -0.7 % (0.435) before
     # the wall-plane form of the pressure gradient; -3.3 % before the spread test of the free surface.
     ("steep-solid", 0.163, "li_raichlen"),
     pytest.param(
@@ -40,21 +42,22 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=UNDER_RESOLVED.format(
-                "-23.7 % (R/h0 0.580 against 0.761, 2026-12-20, with even boundary rows through the toe and no "
-                "wall-plane form beside it; -21.2 % before, with the wall-plane form of the pressure gradient "
-                "everywhere; -18.1 % before it, -18.8 % before the spread test of the free surface, "
+                "-24.4 % (R/h0 0.575 against 0.761, 2026-12-20, with no suction next to the free surface; -23.7 % "
+                "before, with even boundary rows through the toe and no wall-plane form beside it; -21.2 % before "
+                "that, with the wall-plane form of the pressure gradient everywhere; -18.1 % before it, -18.8 % before "
+                "the spread test of the free surface, "
                 "-17.9 % before the dry walls became Dirichlet in wall rows, -16.9 % before the dry-wall change, "
                 "-20.6 % on the staircase wall before that)"
             ),
         ),
     ),
-    # -14.2 % (R/h0 0.360 against 0.419, 2026-12-20) with even boundary rows through the toe and no wall-plane
-    # form beside it; +0.9 % (0.423, 2026-12-19, 1,958 s on one core) with free-surface flags for particles
+    # -10.7 % (R/h0 0.374 against 0.419, 2026-12-20) with no suction next to the free surface; -14.2 % (0.360)
+    # before, with even boundary rows through the toe and no wall-plane form beside it; +0.9 % (0.423, 2026-12-19, 1,958 s on one core) with free-surface flags for particles
     # nothing holds up; the build before stopped at 4.75 s (a particle out through the bottom at 267 m/s), and
     # -23.9 % (R/h0 0.319, 2026-12-18) before the wall-plane form of the pressure gradient.
     ("mild-solid", 0.188, "synolakis_breaking"),
-    # -2.8 % (R/h0 0.514 against 0.529, 2026-12-20, `isph-jax run mild-solid --set dp=0.01`, 2,194 s on one core)
-    # with no suction next to the free surface; before that clamp the run stopped at 7.78 s (a clump of swash
+    # -2.8 % (R/h0 0.514 against 0.529, 2026-12-20; the same in `isph-jax run mild-solid --set dp=0.01`, 2,194 s on
+    # one core) with no suction next to the free surface; before that clamp the run stopped at 7.78 s (a clump of swash
     # particles on the wall solved to -0.5 MPa, two thrown out at 70 m/s), at 6.03 / 7.18 s on earlier builds, and
     # gave R/h0 0.452 (-14.4 %, 2026-12-18) on the first build to reach 10 s.
     ("mild-solid", 0.28, "synolakis_breaking"),
