@@ -405,11 +405,6 @@ def _simulate_batch(structure: Structure, axes: Controls, particles, params, sta
     return jax.vmap(one, in_axes=(axes,))(controls)
 
 
-def simulate_runup(run: FixedRun, controls: Controls) -> jnp.ndarray:
-    """The runup ``R`` [m] of the run (subgradient of the maximum), a scalar of ``controls``."""
-    return simulate(run, controls).runup
-
-
 def check(run: FixedRun, out: RunOutput) -> RunOutput:
     """Raise :class:`~isph_jax.simulate.SimulationError` if ``out`` (host values, one run or a batch) failed.
 
