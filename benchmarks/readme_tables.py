@@ -310,7 +310,7 @@ def render(text: str, results: Path = RESULTS) -> str:
         return f"{match.group('start')}\n{body}\n{match.group('end')}"
 
     pattern = re.compile(
-        r"(?P<start><!-- generated: (?P<name>[\w-]+) \(benchmarks/readme_tables\.py\) -->)\n.*?\n"
+        r"(?P<start><!-- generated: (?P<name>[\w-]+) \(benchmarks/readme_tables\.py\) -->)\n(?:.*?\n)?"
         r"(?P<end><!-- end generated: (?P=name) -->)",
         re.S,
     )

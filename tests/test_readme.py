@@ -24,6 +24,12 @@ def test_render_rebuilds_a_stale_block():
     )
 
 
+def test_render_fills_an_empty_block():
+    empty = "<!-- generated: runup-laws (benchmarks/readme_tables.py) -->\n<!-- end generated: runup-laws -->"
+    out = readme_tables.render(f"before\n{empty}\nafter")
+    assert "steep 1:2.08, H/h0 = 0.163" in out
+
+
 def test_quick_start_has_two_commands():
     text = (ROOT / "README.md").read_text()
     block = text.split("## Quick start", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
