@@ -7,12 +7,11 @@ crash, is the expected failure). Run with
 same cases and prints the full table. Paddle start, dp = 0.01 m (h0 / dp = 21).
 
 Tolerance: 15 % of the law. The laws themselves follow the laboratory runup to about 10 %
-(Synolakis 1987, Fig. 9 and 12; Li & Raichlen 2001), and at dp = 0.01 m the simulated runup is
-still changing with resolution: on the steep slope (H/h0 = 0.163) R/h0 is 0.378 / 0.429 / 0.418 at
-dp = 0.02 / 0.01 / 0.0075 m (benchmarks/runup_resolution.py, with dry walls extended in every row;
-0.366 / 0.444 / 0.402 before the dry-wall change; 0.377 and 0.435 at dp = 0.02 / 0.01 m just before the
-wall-plane form of the pressure gradient), and a single run at dp = 0.01 m moved by 1.9 % when H/h0
-changed by one part in 10^8.
+(Synolakis 1987, Fig. 9 and 12; Li & Raichlen 2001). On the steep slope the runup of the two larger waves is
+converged at this spacing: at H/h0 = 0.163 R/h0 is 0.358 / 0.394 / 0.394 / 0.393 at dp = 0.02 / 0.01 /
+0.0075 / 0.005 m (``python benchmarks/runup_resolution.py --dtypes float64 --generations paddle``,
+2026-12-20), at H/h0 = 0.25 0.575 / 0.589 at dp = 0.01 / 0.005 m, so what is left against the laws there is
+not resolution; the small wave (H/h0 = 0.1, two spacings high) gives 0.264 / 0.247 (+12.6 / +5.1 %).
 """
 
 from __future__ import annotations
@@ -22,7 +21,6 @@ import pytest
 import isph_jax as isph
 from isph_jax.runup import LAW_NAMES
 
-UNDER_RESOLVED = "runup not converged at dp = 0.01 m; measured {} against the law (benchmarks/runup_laws.py)"
 CASES = [
     # +12.6 % (R/h0 0.264 against 0.235) on 2026-12-20 with no suction next to the free surface; +6.6 % (0.250)
     # before, with even boundary rows through the toe and no wall-plane form beside it; +9.0 % (0.256) before,
@@ -41,13 +39,12 @@ CASES = [
         marks=pytest.mark.xfail(
             strict=True,
             raises=AssertionError,
-            reason=UNDER_RESOLVED.format(
-                "-24.4 % (R/h0 0.575 against 0.761, 2026-12-20, with no suction next to the free surface; -23.7 % "
-                "before, with even boundary rows through the toe and no wall-plane form beside it; -21.2 % before "
-                "that, with the wall-plane form of the pressure gradient everywhere; -18.1 % before it, -18.8 % before "
-                "the spread test of the free surface, "
-                "-17.9 % before the dry walls became Dirichlet in wall rows, -16.9 % before the dry-wall change, "
-                "-20.6 % on the staircase wall before that)"
+            reason=(
+                "known: the runup grows less with H than the law; -24.4 % at dp = 0.01 m (R/h0 0.575 against 0.761, "
+                "2026-12-20) and -22.6 % at the study's dp = 0.005 m (0.589, `isph-jax run steep-solid --set "
+                "wave.height_ratio=0.25 --set dp=0.005`, 19,223 fluid particles, 2,548 s), so not a matter of "
+                "resolution; -23.7 % before the clamp of suction next to the free surface, -21.2 % with the "
+                "wall-plane form of the pressure gradient everywhere, -18.1 % before it"
             ),
         ),
     ),
