@@ -7,11 +7,12 @@ crash, is the expected failure). Run with
 same cases and prints the full table. Paddle start, dp = 0.01 m (h0 / dp = 21).
 
 Tolerance: 15 % of the law. The laws themselves follow the laboratory runup to about 10 %
-(Synolakis 1987, Fig. 9 and 12; Li & Raichlen 2001). On the steep slope the runup of the two larger waves is
-converged at this spacing: at H/h0 = 0.163 R/h0 is 0.358 / 0.394 / 0.394 / 0.393 at dp = 0.02 / 0.01 /
-0.0075 / 0.005 m (``python benchmarks/runup_resolution.py --dtypes float64 --generations paddle``,
-2026-12-20), at H/h0 = 0.25 0.575 / 0.589 at dp = 0.01 / 0.005 m, so what is left against the laws there is
-not resolution; the small wave (H/h0 = 0.1, two spacings high) gives 0.264 / 0.247 (+12.6 / +5.1 %).
+(Synolakis 1987, Fig. 9 and 12; Li & Raichlen 2001). On the steep slope the runup of H/h0 = 0.163 is
+converged at this spacing: R/h0 = 0.358 / 0.394 / 0.394 / 0.393 at dp = 0.02 / 0.01 / 0.0075 / 0.005 m
+(``python benchmarks/runup_resolution.py --dtypes float64 --generations paddle``, 2026-12-20). H/h0 = 0.25
+gives 0.575 / 0.589 at dp = 0.01 / 0.005 m (-24.4 / -22.6 %), so most of what is left against the law there
+is not resolution; the small wave (H/h0 = 0.1, two spacings high at dp = 0.01 m) gives 0.264 / 0.247
+(+12.6 / +5.1 %).
 """
 
 from __future__ import annotations
@@ -40,11 +41,11 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "known: the runup grows less with H than the law; -24.4 % at dp = 0.01 m (R/h0 0.575 against 0.761, "
-                "2026-12-20) and -22.6 % at the study's dp = 0.005 m (0.589, `isph-jax run steep-solid --set "
-                "wave.height_ratio=0.25 --set dp=0.005`, 19,223 fluid particles, 2,548 s), so not a matter of "
-                "resolution; -23.7 % before the clamp of suction next to the free surface, -21.2 % with the "
-                "wall-plane form of the pressure gradient everywhere, -18.1 % before it"
+                "known: the runup grows less with H than the law; -24.4 % at dp = 0.01 m (R/h0 0.575 against "
+                "0.761, 2026-12-20) and -22.6 % at the study's dp = 0.005 m (0.589; `isph-jax run steep-solid "
+                "--set wave.height_ratio=0.25 --set dp=0.005`, 19,223 fluid particles, 2,548 s): it barely "
+                "shrinks with dp; -23.7 % before the clamp of suction next to the free surface, -21.2 % with "
+                "the wall-plane form of the pressure gradient everywhere, -18.1 % before it"
             ),
         ),
     ),
