@@ -11,15 +11,16 @@ runup is monotone in Kp.
 Run::
 
     python benchmarks/permeability_sweep.py [--dp 0.02] [--series beach:0.163,beach:0.25,layer:0.30,layer:0.45,layer:1.00]
-        [--kp 1.21e-10,3.02e-7,1.21e-4] [--resume]
+        [--kp 1.21e-10,3.02e-7,1.21e-4] [--resume] [--out PATH]
 
-Writes ``benchmarks/results/permeability_sweep.json`` and ``.csv`` after every
-point (``--resume`` skips points already there) and ``.png`` (runup vs Kp on
-log axes, the solid runup as a dashed line) when matplotlib is installed. With
+Writes ``--out`` (default ``benchmarks/results/permeability_sweep.json``) and
+the same points as ``.csv`` beside it after every point, both atomically
+(``--resume`` skips points already there), and ``.png`` (runup vs Kp on log
+axes, the solid runup as a dashed line) when matplotlib is installed. With
 three or more points in a series it fits the permeable law
 ``R = k1 Rs (Kp / h0^2)^k2`` (least squares on ``ln(R / Rs)``,
 :func:`isph_jax.calibrate.closed_form_fit`) and writes
-``benchmarks/results/permeability_law_fit.json``.
+``permeability_law_fit.json`` in the same folder (fits of other series kept).
 """
 
 from __future__ import annotations
@@ -27,17 +28,19 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
+from _common import RESULTS_DIR, write_json
 
 import isph_jax
 from isph_jax import SimulationError
 from isph_jax.calibrate import closed_form_fit
 from isph_jax.scene.schema import STUDY_PERMEABILITIES
 
-RESULTS = Path(__file__).resolve().parent / "results"
 DEFAULT_SERIES = "beach:0.163,beach:0.25,layer:0.30,layer:0.45,layer:1.00"
 T_END = 4.5
 
@@ -78,14 +81,20 @@ def run_point(kind: str, value: float, kp: float | None, dp: float, solid_rs: fl
     }
 
 
-def _save(points: list[dict]) -> None:
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "permeability_sweep.json").write_text(json.dumps(points, indent=1))
-    keys = list(points[0])
-    with open(RESULTS / "permeability_sweep.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, keys)
-        w.writeheader()
-        w.writerows(points)
+def _save(points: list[dict], path: Path) -> None:
+    """``path`` (JSON) and the same points as CSV beside it, each written atomically."""
+    write_json(path, points)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.csv.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            w = csv.DictWriter(f, list(points[0]))
+            w.writeheader()
+            w.writerows(points)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path.with_suffix(".csv"))
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def series_points(points: list[dict], series: str, weight: str, field: str = "runup_over_h0") -> list[dict]:
@@ -98,7 +107,7 @@ def series_points(points: list[dict], series: str, weight: str, field: str = "ru
     return sorted(pts, key=lambda p: p["permeability"])
 
 
-def _plot(points: list[dict]) -> None:
+def _plot(points: list[dict], path: Path) -> None:
     try:
         import matplotlib
 
@@ -126,7 +135,7 @@ def _plot(points: list[dict]) -> None:
     ax.set_title(f"Steep 1:2.08 beach, dp = {points[0]['dp']:g} m")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(RESULTS / "permeability_sweep.png", dpi=120)
+    fig.savefig(path, dpi=120)
 
 
 def monotone(points: list[dict], series: str, weight: str) -> bool | None:
@@ -153,10 +162,16 @@ def main(argv=None) -> int:
     ap.add_argument("--series", default=DEFAULT_SERIES)
     ap.add_argument("--kp", default=",".join(f"{k:g}" for k in STUDY_PERMEABILITIES))
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=RESULTS_DIR / "permeability_sweep.json",
+        help="the points (JSON); the CSV, the plot and permeability_law_fit.json go beside it",
+    )
     args = ap.parse_args(argv)
     kps = [float(k) for k in args.kp.split(",")]
     series = [(s.split(":")[0], float(s.split(":")[1])) for s in args.series.split(",")]
-    path = RESULTS / "permeability_sweep.json"
+    path = args.out
     points = json.loads(path.read_text()) if args.resume and path.exists() else []
 
     beach = isph_jax.load_scene("steep-porous-beach")
@@ -179,7 +194,7 @@ def main(argv=None) -> int:
             if not old:
                 old = [run_point("solid", height, None, args.dp)]
                 points += old
-                _save(points)
+                _save(points, path)
             solid[height] = old[0]["runup_over_h0"]
             print(f"solid H/h0 = {height:g}: R/h0 = {solid[height]}", flush=True)
         for kp in kps:
@@ -188,7 +203,7 @@ def main(argv=None) -> int:
                 continue
             p = run_point(kind, value, kp, args.dp, solid[height])
             points.append(p)
-            _save(points)
+            _save(points, path)
             print(
                 f"{name:12s} Kp = {kp:9.3g}  R/h0 = {p['runup_over_h0']}  R/Rs = {p['runup_ratio']}  "
                 f"{p['wall_s'] or 0:.0f} s  {p['status'][:60]}",
@@ -210,12 +225,12 @@ def main(argv=None) -> int:
             )
     if fits:
         # Fits of series not swept this time stay.
-        fit_path = RESULTS / "permeability_law_fit.json"
+        fit_path = path.parent / "permeability_law_fit.json"
         fresh = {(f["series"], f["drag_weight"], f["dp"]) for f in fits}
         kept = json.loads(fit_path.read_text()) if fit_path.exists() else []
         kept = [f for f in kept if (f["series"], f["drag_weight"], f["dp"]) not in fresh]
-        fit_path.write_text(json.dumps(kept + fits, indent=1))
-    _plot(points)
+        write_json(fit_path, kept + fits)
+    _plot(points, path.with_suffix(".png"))
     return 0
 
 
