@@ -28,9 +28,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +37,7 @@ from _common import RESULTS_DIR, write_json
 import isph_jax
 from isph_jax import SimulationError
 from isph_jax.calibrate import closed_form_fit
+from isph_jax.io import atomic_path
 from isph_jax.scene.schema import STUDY_PERMEABILITIES
 
 DEFAULT_SERIES = "beach:0.163,beach:0.25,layer:0.30,layer:0.45,layer:1.00"
@@ -84,17 +83,10 @@ def run_point(kind: str, value: float, kp: float | None, dp: float, solid_rs: fl
 def _save(points: list[dict], path: Path) -> None:
     """``path`` (JSON) and the same points as CSV beside it, each written atomically."""
     write_json(path, points)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.csv.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            w = csv.DictWriter(f, list(points[0]))
-            w.writeheader()
-            w.writerows(points)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path.with_suffix(".csv"))
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path.with_suffix(".csv")) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, list(points[0]))
+        w.writeheader()
+        w.writerows(points)
 
 
 def series_points(points: list[dict], series: str, weight: str, field: str = "runup_over_h0") -> list[dict]:
