@@ -119,6 +119,7 @@ def params_from_scene(scene: Scene) -> Params:
         # Clear-water lattice (spacing dp); inside a porous medium the step takes
         # them per particle from the medium's tables.
         lattice_sum=a(lattice_kernel_sum(spacing_over_h, nu.lattice)),
+        surface_lattice_sum=a(lattice_kernel_sum(1.0 / nu.h_over_dp, nu.lattice)),
         gradient_factor=a(lattice_gradient_factor(spacing_over_h, nu.lattice) if nu.lattice_correction else 1.0),
         laplacian_factor=a(lattice_laplacian_factor(spacing_over_h, nu.lattice) if nu.lattice_correction else 1.0),
         gamma=a(nu.gamma),

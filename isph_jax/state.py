@@ -93,6 +93,7 @@ class Params(NamedTuple):
     h: jnp.ndarray  # m
     mass: jnp.ndarray  # rho_w dp^2, kg/m
     lattice_sum: jnp.ndarray  # dp^2 sum W on the full lattice
+    surface_lattice_sum: jnp.ndarray  # s^2 sum W on a full lattice at s / h = 1 / h_over_dp (porous free surface)
     gradient_factor: jnp.ndarray  # lattice value of SPH gradients (1 = no correction)
     laplacian_factor: jnp.ndarray  # lattice value of SPH Laplacians (1 = no correction)
     gamma: jnp.ndarray

@@ -19,6 +19,7 @@ from .neighbours import NeighbourSpec
 from .pairs import Pairs, gather, pair_geometry
 from .physics.free_surface import (
     free_surface_mask,
+    porous_free_surface_ratio,
     porous_surface_ratio,
     position_divergence,
     surface_density_ratio,
@@ -196,10 +197,11 @@ def pressure_system(
         div = velocity_divergence(pairs, u_star, rho, mass)
     else:
         # Every neighbour weighted by its apparent volume (see porous_surface_ratio):
-        # the compression measure rho*/rho0 is the volume fraction the support holds.
+        # the compression measure rho*/rho0 is the volume fraction the support holds. The
+        # free-surface test also looks at each particle's own lattice (porous_free_surface_ratio).
         volume = mass / rho
-        ratio = porous_surface_ratio(pairs, volume, local.lattice_sum)
-        rho_star = rho * ratio
+        rho_star = rho * porous_surface_ratio(pairs, volume, local.lattice_sum)
+        ratio = porous_free_surface_ratio(pairs, volume, h, params.porosity, local, params.surface_lattice_sum)
         div = pore_water_divergence(pairs, u_star, volume, local.porosity)
     div = div / local.gradient_factor
     # Wall particles are unknowns while water stands above them (dry_walls). A dry wall

@@ -15,7 +15,7 @@ import isph_jax as isph
 from isph_jax import neighbours
 from isph_jax.pairs import pair_geometry
 from isph_jax.physics import porosity as po
-from isph_jax.physics.free_surface import porous_surface_ratio
+from isph_jax.physics.free_surface import porous_free_surface_ratio, porous_surface_ratio
 from isph_jax.physics.resistance import FORCHHEIMER, ergun_coefficients, implicit_drag
 from isph_jax.scene.schema import permeability_of
 from isph_jax.simulate import prepare
@@ -149,13 +149,63 @@ def test_drag_is_differentiable_in_log_permeability():
     assert grad == pytest.approx(fd, rel=1e-6)
 
 
-def _initial_ratio(sim):
-    """``(ratio, pairs)`` at t = 0: the porosity-aware free-surface ratio of every particle (section 6)."""
+def _initial_ratio(sim, width="step"):
+    """``(ratio, pairs)`` at t = 0: the porosity-aware free-surface ratio of every particle (section 6).
+
+    ``width``: ``step`` the ratio the step compares with theta, ``scene`` the sum at the scene's h alone.
+    """
     r, p = sim.state.position, sim.params
     idx, _, _ = neighbours.update(r, sim.config.neighbours)
     loc = po.local_medium(sim.particles.medium, r, p, None, sim.particles.fluid)
     pairs = pair_geometry(r, idx, p.h, None)
-    return np.asarray(porous_surface_ratio(pairs, p.mass / loc.density, loc.lattice_sum)), pairs
+    volume = p.mass / loc.density
+    if width == "scene":
+        return np.asarray(porous_surface_ratio(pairs, volume, loc.lattice_sum)), pairs
+    return np.asarray(porous_free_surface_ratio(pairs, volume, p.h, p.porosity, loc, p.surface_lattice_sum)), pairs
+
+
+def _half_lattice_ratio(h_over_spacing, row):
+    """The ratio of a particle in row ``row`` (0 = top) of a flat free surface on the hexagonal lattice.
+
+    Brute force over a half-plane of a lattice of unit area per particle (rows ``az = ax sqrt(3) / 2``
+    apart, alternate rows shifted by ``ax / 2``): ``sum_j W_ij`` over the rows at and below the top one,
+    over the same sum on the full lattice.
+    """
+    ax = math.sqrt(2.0 / math.sqrt(3.0))
+    az = ax * math.sqrt(3.0) / 2.0
+    i, j = np.meshgrid(np.arange(-12, 13), np.arange(-12, 13))
+    pts = np.stack([(i + 0.5 * (j % 2)) * ax, j * az], axis=-1).reshape(-1, 2)
+    centre = np.array([0.5 * (row % 2) * ax, -row * az])
+    w = np.asarray(isph.kernels.wendland_c2(np.sum((pts - centre) ** 2, axis=1), h_over_spacing))
+    return w[pts[:, 1] <= 1e-9].sum() / w.sum()
+
+
+def test_only_the_top_row_of_clear_water_is_on_the_surface_in_a_porous_scene(tank):
+    """In clear water a porous scene's h is 1.2 dp / sqrt(Nw) = 1.71 dp: the second row misses 5.4 % of its support.
+
+    By the half-lattice sums (independent of the solver), at h = 1.71 dp the second row of a flat
+    surface reads 0.946 at the scene's h, below every theta of section 6's range [0.95, 1), and
+    0.996 at h = 1.2 dp, the width the step's test uses at each particle's own lattice
+    (:func:`~isph_jax.physics.free_surface.porous_free_surface_ratio`); the top row reads 0.70 / 0.79.
+    In the tank, away from the walls and the block: every top-row particle flagged, no second-row one.
+    """
+    assert _half_lattice_ratio(1.2 / math.sqrt(NW), 1) < 0.95 < 0.99 < _half_lattice_ratio(1.2, 1)
+    assert _half_lattice_ratio(1.2, 0) < 0.8
+    theta = tank.scene.numerics.theta
+    ratio, _ = _initial_ratio(tank)
+    scene_ratio, _ = _initial_ratio(tank, "scene")
+    R = np.asarray(tank.state.position)
+    fluid = tank.layout.kind == Kind.FLUID
+    h = float(tank.params.h)
+    clear = fluid & (
+        ((R[:, 0] > 2 * h) & (R[:, 0] < 0.2 - 2 * h)) | ((R[:, 0] > 0.4 + 2 * h) & (R[:, 0] < 0.6 - 2 * h))
+    )
+    rows = np.unique(np.round(R[clear, 1], 6))[::-1]
+    top, second = clear & np.isclose(R[:, 1], rows[0]), clear & np.isclose(R[:, 1], rows[1])
+    assert top.sum() >= 10 and second.sum() >= 10
+    assert np.all(ratio[top] < theta) and np.all(ratio[second] >= theta)
+    assert np.all(scene_ratio[second] < theta)  # what the scene's h alone would flag
+    np.testing.assert_allclose(scene_ratio[second], _half_lattice_ratio(1.2 / math.sqrt(NW), 1), atol=2e-3)
 
 
 def test_free_surface_of_a_saturated_block(tank, validation):
@@ -193,7 +243,8 @@ def test_no_particle_below_the_water_line_is_flagged_beside_the_block(tank, vali
 
     Where clear water meets the medium the two lattices leave gaps, which
     ``physics.porosity.interface_gaps`` fills before the relaxation. Measured
-    at dp = 0.01 m: 0 of 1301 flagged, ratio 0.973 .. 1.000. Without the
+    at dp = 0.01 m: 0 of 1301 flagged, ratio 0.973 .. 1.057 (the larger of the two widths'
+    ratios, see ``porous_free_surface_ratio``). Without the
     filling 195 of 1283 were flagged (ratio down to 0.90 within about 3h of
     either face), and the run's first steps squeezed that band, with pressures
     up to 40 rho g h0 off hydrostatic (means over 0.04 m bins) in the first 0.5 ms.
@@ -291,10 +342,10 @@ def test_porous_still_water_runs_clean(porous_still_water):
     strict=True,
     raises=AssertionError,
     reason="the pressure sits below hydrostatic by a nearly uniform offset: measured after 1 s at dp = 0.01 m, "
-    "pressure RMS 2.3 % of rho g h0 inside the block and 3.0 % outside, RMS speed 0.023 m/s (2026-12-20, with no "
-    "suction next to the free surface; 2.4 / 3.1 % and 0.019 m/s before, 2.1 / 2.7 % before the wall-plane form of "
-    "the pressure gradient), the mean outside -3.0 % (-1.8 % to -3.0 % over the frames at 0.1 s intervals, measured "
-    "before it). The Dirichlet P = 0 at the surface particles' "
+    "pressure RMS 2.1 % of rho g h0 inside the block and 2.7 % outside, RMS speed 0.022 m/s (2026-12-21, with the "
+    "free-surface test at each particle's own lattice and theta = 0.97; 2.3 / 3.0 % and 0.023 m/s before, with "
+    "theta = 0.9, the fastest water, 0.07 - 0.13 m/s, in the top rows beside the block's faces), fluctuating by "
+    "about 1 % from one 0.05 s frame to the next. The Dirichlet P = 0 at the surface particles' "
     "centres, half a row below the water line, accounts for 1.4 % (clear) to 2.1 % (medium) of it",
 )
 def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porous_still_water, validation):

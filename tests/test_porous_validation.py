@@ -85,22 +85,16 @@ def test_steep_porous_beach_at_the_permeability_extremes_runs_clean(permeability
     assert 0.0 < summary["runup_ratio"] < 1.5
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="known: R/h0 = 0.033 / 0.068 / 0.021 at Kp = 1.21e-10 / 3.02e-7 / 1.21e-4 m^2 (2026-12-20, with no suction "
-    "next to the free surface; 0.026 / 0.077 / 0.050 on 2026-12-19, 0.023 / 0.077 / 0.048 on the build before the "
-    "wall-plane gradient, 0.021 / 0.004 / 0.032 when recorded on 2026-12-15): at "
-    "Kp = 3.02e-7 the shoreline particle starts 0.013 m below h0 and reaches 0.016 m above it at 0.66 s, a swing of "
-    "one spacing for a 2 mm wave. The water at the beach's face runs at 0.1 - 0.5 m/s within 0.1 s (the wave moves "
-    "it at 0.014 m/s), on this build as on the commits before and after 5f29ea3, where a bisection pointed (0.002 "
-    "before it, 0.080 after: chance), and at the shoreline of the solid slope too (README, Known limitations)",
-)
 def test_a_calm_permeable_beach_stays_calm(validation):
     """A wave of H/h0 = 0.01 on the steep permeable beach runs up about as little as on the solid slope.
 
     At rest the water in and in front of the beach should stay at rest: the runup of this tiny wave on the
-    solid slope is 0.007 h0 (measured at the same dp); 0.05 h0 allows for the coarse spacing at every Kp.
+    solid slope is 0.007 h0 (measured at the same dp); 0.05 h0 either way allows for the coarse spacing at
+    every Kp (the shoreline particle starts up to half a row, 0.013 m = 0.06 h0, below h0, so a shoreline
+    that does not climb reads below zero). Measured 2026-12-21: R/h0 = -0.037 / -0.024 / 0.002 at Kp =
+    1.21e-10 / 3.02e-7 / 1.21e-4 m^2; 0.033 / 0.068 / 0.021 before the free-surface test of porous scenes
+    looked at each particle's own lattice (``physics.free_surface.porous_free_surface_ratio``), with theta
+    = 0.9, when the water at the beach's face ran at 0.1 - 0.5 m/s within 0.1 s.
     """
     base = {
         "numerics.dp": 0.03,
@@ -118,12 +112,12 @@ def test_a_calm_permeable_beach_stays_calm(validation):
         summary = isph.run(scene, keep_frames=False).summary
         assert summary["status"] == "ok"
         runups[kp] = summary["runup_over_h0"]
-    calm = all(r < 0.05 for r in runups.values())
+    calm = all(abs(r) < 0.05 for r in runups.values())
     validation(
         "porous-calm-beach",
         "calm permeable beach: H/h0 = 0.01 on the steep porous beach, 1.2 s",
         "",
-        "runup about that of the solid slope (below 0.05 h0)",
+        "runup about that of the solid slope (within 0.05 h0 of still water)",
         "R/h0 = "
         + " / ".join(f"{r:.3f}" for r in runups.values())
         + " at Kp = "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..kernels import wendland_c2
 from ..pairs import Pairs, gather
 
 
@@ -36,6 +37,57 @@ def porous_surface_ratio(pairs: Pairs, volume, lattice_sum) -> jnp.ndarray:
     contains (:func:`~isph_jax.pressure.pore_pressure_acceleration`).
     """
     return jnp.sum(gather(volume, pairs.idx) * pairs.w, axis=1) / lattice_sum
+
+
+def local_spacing_surface_ratio(pairs: Pairs, volume, h, porosity, local_porosity, lattice_sum) -> jnp.ndarray:
+    """Section 6's ``rho_fs_i / rho_ref_i`` ``[n]`` with the kernel at each particle's own lattice: ``sum_j V_j W(r_ij, h_i) / lattice_sum``.
+
+    ``h_i = h sqrt(Nw / Nw_i) = h_over_dp dp / sqrt(Nw_i)`` [m] is the smoothing
+    length the scene's rule of section 1 gives the lattice of spacing
+    ``dp / sqrt(Nw_i)`` that particle i sits on (``h`` the scene's, ``porosity``
+    Nw the medium's, ``local_porosity`` ``[n]`` Nw_i: h inside the medium,
+    ``sqrt(Nw) h`` in clear water); ``lattice_sum``: ``s^2 sum W``
+    over that lattice at ``s / h = 1 / h_over_dp``, the same for every Nw.
+    ``volume`` ``[n]``: V_j as in :func:`porous_surface_ratio`, which this equals
+    deep in the medium. A porous scene needs this because its h (section 1)
+    is ``1 / sqrt(Nw)`` = 1.43 times wider than its clear water's lattice asks
+    for: at h = 1.71 dp the support of the second row of a flat surface misses
+    5.4 % of its lattice sum (0.4 % at 1.2 dp), so with theta anywhere in the
+    range [0.95, 1) that row sits within a few per cent of the threshold and
+    its flags switch on and off together as the rows breathe (measured in
+    still water 0.3 m deep at dp = 0.01 m, h = 1.71 dp: the whole second row
+    flagged at 0.02 s, none from 0.03 s, 24 of its 56 particles at 0.08 s:
+    each switch a jump of the Dirichlet boundary by a row; RMS speed 0.0056 m/s
+    at 0.1 s, 0.0005 m/s with this test, which flags the top row only). With the kernel
+    at the particle's own lattice the threshold means what it means in a
+    scene without a medium, inside the medium and out. ``h_i <= h``, so the
+    scene's neighbour lists hold every pair. The narrow kernel also sees the
+    small gaps where the medium's lattice meets the clear water's (at t = 0 in
+    the porous still-water tank 24 particles within 2 dp of the block's faces,
+    down to 0.07 m above the bed, read 0.84 - 0.97, where the scene's h gives
+    0.973 or more), so the step flags a particle only where both ratios are below theta
+    (:func:`porous_free_surface_ratio`).
+    """
+    local_h = h * jnp.sqrt(porosity / local_porosity)
+    valid = pairs.idx < pairs.idx.shape[0]
+    w = jnp.where(valid, wendland_c2(pairs.r2, local_h[:, None]), 0.0)
+    return jnp.sum(gather(volume, pairs.idx) * w, axis=1) / lattice_sum
+
+
+def porous_free_surface_ratio(pairs: Pairs, volume, h, porosity, local, surface_lattice_sum) -> jnp.ndarray:
+    """The ratio a porous scene's step compares with theta ``[n]``: the larger of the two widths' ratios.
+
+    :func:`porous_surface_ratio` at the scene's h and
+    :func:`local_spacing_surface_ratio` at each particle's own lattice
+    (``local``: the step's :class:`~isph_jax.physics.porosity.Local`): a
+    particle is on the free surface when its support is short at both widths.
+    The narrow one tells a flat surface's top row (0.79 - 0.89 at dp = 0.01 m in
+    the porous still-water tank) from the second (0.996, where the scene's h
+    reads 0.946 - 0.961); the scene's h bridges the gaps where the lattices meet.
+    """
+    fill = porous_surface_ratio(pairs, volume, local.lattice_sum)
+    narrow = local_spacing_surface_ratio(pairs, volume, h, porosity, local.porosity, surface_lattice_sum)
+    return jnp.maximum(fill, narrow)
 
 
 def position_divergence(pairs: Pairs, volume, gradient_factor) -> jnp.ndarray:

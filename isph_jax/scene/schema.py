@@ -989,13 +989,6 @@ def _flume_checks(scene: Scene) -> Iterator[str]:
         )
 
 
-POROUS_DEFAULTS = {"numerics.theta": 0.9}
-"""Common defaults of the porous families. theta = 0.9: with h = 1.2 dp / sqrt(Nw) the
-kernel spans 1.71 spacings in clear water, where the second row below a flat surface
-sums to 0.945 of a full support (0.996 at h = 1.2 dp), so a threshold of 0.95 .. 0.97
-cuts through that row and its flag flickers; measured in still water at h = 1.71 dp:
-RMS speed 0.013 m/s at theta = 0.95 and 0.0011 m/s at theta = 0.9."""
-
 PERMEABILITY_RANGE = Range(1.0e-12, 1.0e-2)
 """Permeabilities a scene accepts [m^2]; the study spans 1.21e-10 .. 1.21e-4."""
 
@@ -1124,8 +1117,7 @@ def _flume_family(description: str, geometry, wave, t_end: float, output_interva
             "numerics.dt_max": 1.0e-3,
             "run.t_end": t_end,
             "run.output_interval": output_interval,
-        }
-        | (POROUS_DEFAULTS if porous else {}),
+        },
         check=_with_porous_checks(_flume_checks) if porous else _flume_checks,
     )
 
@@ -1289,8 +1281,7 @@ FAMILIES: dict[str, Family] = {
             length("block_height", 0.4, "height of the block above the bed"),
         ),
         porous=_porous_fields(1.21e-6),
-        defaults={"physics.turbulence": False, "numerics.dp": 0.01, "run.t_end": 1.0, "run.output_interval": 0.1}
-        | POROUS_DEFAULTS,
+        defaults={"physics.turbulence": False, "numerics.dp": 0.01, "run.t_end": 1.0, "run.output_interval": 0.1},
         check=_porous_tank_checks,
     ),
     "porous-dam-break": Family(
@@ -1313,7 +1304,7 @@ FAMILIES: dict[str, Family] = {
             length("block_height", 0.30, "height of the dam"),
         ),
         porous=_porous_fields(0.0, grain_diameter=0.0159),
-        defaults={"numerics.dp": 0.005, "run.t_end": 2.2, "run.output_interval": 0.1} | POROUS_DEFAULTS,
+        defaults={"numerics.dp": 0.005, "run.t_end": 2.2, "run.output_interval": 0.1},
         check=_porous_tank_checks,
     ),
     "porous-channel": Family(
@@ -1330,8 +1321,7 @@ FAMILIES: dict[str, Family] = {
             "numerics.dt_max": 2.5e-4,
             "run.t_end": 0.2,
             "run.output_interval": 0.02,
-        }
-        | POROUS_DEFAULTS,
+        },
         check=_porous_channel_checks,
     ),
 }
