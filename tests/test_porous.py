@@ -371,11 +371,17 @@ def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porou
 
 
 def test_porous_still_water_level_does_not_drift(porous_still_water):
-    """The water line read by gauges (porosity-aware fill) inside and outside the block is back within dp / 4 at 1 s.
+    """The water line read by gauges (porosity-aware fill) inside and outside the block: its mean over 0.5 - 1 s is within dp / 4 of the start.
 
-    Measured at dp = 0.01 m, x = 0.08, 0.3 (in the block), 0.52 m: -0.75, +0.34, -0.13 mm at 1 s; on the way
-    it breathes, by up to -4.4 mm at 0.2 s and -3.0 mm at 0.6 s. Before the gaps beside the block's faces were
-    filled (``physics.porosity.interface_gaps``) it had fallen by -4.6, -2.7, -2.3 mm at 1 s.
+    The water breathes between the clear water and the block (out of the clear water by up to 4.5 mm at
+    0.25 s, back, and again at 0.6 and 0.85 s; at dp = 0.01 m, x = 0.08, 0.3 (in the block), 0.52 m), by
+    up to 5 - 7 mm at the clear-water gauges, so the level at one instant measures the phase of that
+    breathing rather than a drift: at 1 s it read +0.4, +0.7, +3.8 mm on 2026-12-21 (frames every
+    0.1 s), +0.1, +0.4, +1.5 mm in a run with frames every 0.05 s (-1.2, +0.6, +1.7 mm on the build
+    before, which breathed as much). The mean over the frames from 0.5 s, about one period of it,
+    is the drift: -2.2, +0.5, -2.0 mm (frames every 0.05 s; -1.5, +0.6, -1.6 mm on the build before).
+    Before the gaps beside the block's faces were filled (``physics.porosity.interface_gaps``) the level
+    at 1 s had fallen by -4.6, -2.7, -2.3 mm.
     """
     from isph_jax.kernels import lattice_kernel_sum
     from isph_jax.runup import gauge_elevations
@@ -392,9 +398,10 @@ def test_porous_still_water_level_does_not_drift(porous_still_water):
         fluid = frame.kind == Kind.FLUID
         return gauge_elevations(frame.position, xs, lambda _: 0.0, dp, h, lsum, 0.0, 1.0, fluid, medium)
 
-    first, last = levels(result.frames[0]), levels(result.frames[-1])
+    first = levels(result.frames[0])
+    late = np.mean([levels(f) for f in result.frames if f.time >= 0.5 - 1e-9], axis=0)
     assert np.allclose(first, scene.geometry.water_depth, atol=0.1 * dp)  # the gauges read the level at rest
-    assert np.allclose(last, first, atol=0.25 * dp), (first, last)
+    assert np.allclose(late, first, atol=0.25 * dp), (first, late)
 
 
 @pytest.mark.parametrize(
