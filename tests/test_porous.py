@@ -342,10 +342,10 @@ def test_porous_still_water_runs_clean(porous_still_water):
     strict=True,
     raises=AssertionError,
     reason="the pressure sits below hydrostatic by a nearly uniform offset: measured after 1 s at dp = 0.01 m, "
-    "pressure RMS 2.1 % of rho g h0 inside the block and 2.7 % outside, RMS speed 0.022 m/s (2026-12-21, with the "
+    "pressure RMS 2.2 % of rho g h0 inside the block and 3.0 % outside, RMS speed 0.022 m/s (2026-12-21, with the "
     "free-surface test at each particle's own lattice and theta = 0.97; 2.3 / 3.0 % and 0.023 m/s before, with "
     "theta = 0.9, the fastest water, 0.07 - 0.13 m/s, in the top rows beside the block's faces), fluctuating by "
-    "about 1 % from one 0.05 s frame to the next. The Dirichlet P = 0 at the surface particles' "
+    "about 1 % from one 0.05 s frame to the next (2.1 / 2.7 % at 1 s in a run with frames every 0.05 s). The Dirichlet P = 0 at the surface particles' "
     "centres, half a row below the water line, accounts for 1.4 % (clear) to 2.1 % (medium) of it",
 )
 def test_porous_still_water_stays_hydrostatic_inside_and_outside_the_block(porous_still_water, validation):
