@@ -200,8 +200,11 @@ def pressure_system(
         # the compression measure rho*/rho0 is the volume fraction the support holds. The
         # free-surface test also looks at each particle's own lattice (porous_free_surface_ratio).
         volume = mass / rho
-        rho_star = rho * porous_surface_ratio(pairs, volume, local.lattice_sum)
-        ratio = porous_free_surface_ratio(pairs, volume, h, params.porosity, local, params.surface_lattice_sum)
+        fill = porous_surface_ratio(pairs, volume, local.lattice_sum)
+        rho_star = rho * fill
+        ratio = porous_free_surface_ratio(
+            fill, pairs, volume, h, params.porosity, local.porosity, params.surface_lattice_sum
+        )
         div = pore_water_divergence(pairs, u_star, volume, local.porosity)
     div = div / local.gradient_factor
     # Wall particles are unknowns while water stands above them (dry_walls). A dry wall

@@ -159,9 +159,11 @@ def _initial_ratio(sim, width="step"):
     loc = po.local_medium(sim.particles.medium, r, p, None, sim.particles.fluid)
     pairs = pair_geometry(r, idx, p.h, None)
     volume = p.mass / loc.density
+    fill = porous_surface_ratio(pairs, volume, loc.lattice_sum)
     if width == "scene":
-        return np.asarray(porous_surface_ratio(pairs, volume, loc.lattice_sum)), pairs
-    return np.asarray(porous_free_surface_ratio(pairs, volume, p.h, p.porosity, loc, p.surface_lattice_sum)), pairs
+        return np.asarray(fill), pairs
+    ratio = porous_free_surface_ratio(fill, pairs, volume, p.h, p.porosity, loc.porosity, p.surface_lattice_sum)
+    return np.asarray(ratio), pairs
 
 
 def _half_lattice_ratio(h_over_spacing, row):
@@ -169,14 +171,16 @@ def _half_lattice_ratio(h_over_spacing, row):
 
     Brute force over a half-plane of a lattice of unit area per particle (rows ``az = ax sqrt(3) / 2``
     apart, alternate rows shifted by ``ax / 2``): ``sum_j W_ij`` over the rows at and below the top one,
-    over the same sum on the full lattice.
+    over the same sum on the full lattice. W is Wendland C2 written out here from PHYSICS.md section 2
+    (its normalisation cancels in the ratio), not the solver's kernel.
     """
     ax = math.sqrt(2.0 / math.sqrt(3.0))
     az = ax * math.sqrt(3.0) / 2.0
     i, j = np.meshgrid(np.arange(-12, 13), np.arange(-12, 13))
     pts = np.stack([(i + 0.5 * (j % 2)) * ax, j * az], axis=-1).reshape(-1, 2)
     centre = np.array([0.5 * (row % 2) * ax, -row * az])
-    w = np.asarray(isph.kernels.wendland_c2(np.sum((pts - centre) ** 2, axis=1), h_over_spacing))
+    q = np.sqrt(np.sum((pts - centre) ** 2, axis=1)) / h_over_spacing
+    w = np.where(q < 2.0, (1.0 - q / 2.0) ** 4 * (2.0 * q + 1.0), 0.0)
     return w[pts[:, 1] <= 1e-9].sum() / w.sum()
 
 

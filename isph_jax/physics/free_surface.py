@@ -74,19 +74,20 @@ def local_spacing_surface_ratio(pairs: Pairs, volume, h, porosity, local_porosit
     return jnp.sum(gather(volume, pairs.idx) * w, axis=1) / lattice_sum
 
 
-def porous_free_surface_ratio(pairs: Pairs, volume, h, porosity, local, surface_lattice_sum) -> jnp.ndarray:
+def porous_free_surface_ratio(
+    fill, pairs: Pairs, volume, h, porosity, local_porosity, surface_lattice_sum
+) -> jnp.ndarray:
     """The ratio a porous scene's step compares with theta ``[n]``: the larger of the two widths' ratios.
 
-    :func:`porous_surface_ratio` at the scene's h and
-    :func:`local_spacing_surface_ratio` at each particle's own lattice
-    (``local``: the step's :class:`~isph_jax.physics.porosity.Local`): a
-    particle is on the free surface when its support is short at both widths.
+    ``fill``: :func:`porous_surface_ratio` at the scene's h (the step's
+    compression measure, so it is passed in rather than summed again); the
+    other is :func:`local_spacing_surface_ratio` at each particle's own
+    lattice: a particle is on the free surface when its support is short at both widths.
     The narrow one tells a flat surface's top row (0.79 - 0.89 at dp = 0.01 m in
     the porous still-water tank) from the second (0.996, where the scene's h
     reads 0.946 - 0.961); the scene's h bridges the gaps where the lattices meet.
     """
-    fill = porous_surface_ratio(pairs, volume, local.lattice_sum)
-    narrow = local_spacing_surface_ratio(pairs, volume, h, porosity, local.porosity, surface_lattice_sum)
+    narrow = local_spacing_surface_ratio(pairs, volume, h, porosity, local_porosity, surface_lattice_sum)
     return jnp.maximum(fill, narrow)
 
 
