@@ -51,6 +51,15 @@ def _wait_for(path, proc, timeout=240.0):
         time.sleep(0.05)
 
 
+def _wait_for_index(out, frames, proc, timeout=240.0):
+    """Wait until the run's index ``particles.h5`` names at least ``frames`` frames."""
+    deadline = time.monotonic() + timeout
+    while not ((out / "particles.h5").exists() and len(read_run(out)) >= frames):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"{out} did not reach {frames} frames"
+        time.sleep(0.05)
+
+
 def _assert_same_frames(a, b):
     ra, rb = read_run(a), read_run(b)
     assert len(ra) == len(rb)
@@ -106,11 +115,16 @@ def test_sigkill_keeps_last_checkpoint_resumable(tmp_path, uninterrupted):
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    _wait_for(out / "frames" / "000004.h5", proc)
+    # The frame file is renamed into place before the index lists it, so wait on the index:
+    # a kill between the two would leave a frame on disk that the index (rightly) does not name.
+    _wait_for_index(out, 5, proc)
     proc.kill()
     proc.wait(timeout=60)
     assert not (out / "summary.json").exists()  # it never got to write one
-    assert len(read_run(out)) >= 5  # what was written is readable
+    written = read_run(out)
+    assert len(written) >= 5
+    for i in range(len(written)):  # what the index names is readable
+        assert np.isfinite(written.frame(i)["position"]).all()
     simulate.resume(out, keep_frames=False)
     _assert_same_frames(out, uninterrupted)
     assert not list(out.rglob(".*.tmp"))
