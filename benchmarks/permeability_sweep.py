@@ -201,6 +201,8 @@ def main(argv=None) -> int:
                 f"{p['wall_s'] or 0:.0f} s  {p['status'][:60]}",
                 flush=True,
             )
+    if points:
+        _save(points, path)  # the CSV follows the JSON even when --resume had nothing left to run
     fits = []
     for kind, value in series:
         name = f"{kind}:{value:g}"
