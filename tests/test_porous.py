@@ -395,6 +395,13 @@ def _gauge_levels_at_rest_and_late(scene, result):
     return levels(result.frames[0]), late
 
 
+def _assert_level_kept(scene, first, late):
+    """The gauges read the level at rest at t = 0 (within dp / 10), and their mean from 0.5 s is within dp / 4 of it."""
+    dp = scene.numerics.dp
+    assert np.allclose(first, scene.geometry.water_depth, atol=0.1 * dp)
+    assert np.allclose(late, first, atol=0.25 * dp), (first, late)
+
+
 def test_porous_still_water_level_does_not_drift(porous_still_water):
     """The water line read by gauges (porosity-aware fill) inside and outside the block: its mean over 0.5 - 1 s is within dp / 4 of the start.
 
@@ -404,10 +411,13 @@ def test_porous_still_water_level_does_not_drift(porous_still_water):
     breathing rather than a drift: at 1 s it read +0.4, +0.7, +3.8 mm on 2026-12-21 (frames every
     0.1 s), +0.1, +0.4, +1.5 mm in a run with frames every 0.05 s (-1.2, +0.6, +1.7 mm on the build
     before, which breathed as much). The mean over the frames from 0.5 s, about one period of it,
-    is the drift: -2.2, +0.5, -2.0 mm (frames every 0.05 s; -1.5, +0.6, -1.6 mm on the build before).
+    is the drift: -1.9, +0.5, -1.5 mm with this fixture's frames every 0.1 s (-2.2, +0.5, -2.0 mm with
+    frames every 0.05 s; -1.5, +0.6, -1.6 mm on the build before).
     Before the gaps beside the block's faces were filled (``physics.porosity.interface_gaps``) the level
     at 1 s had fallen by -4.6, -2.7, -2.3 mm.
     """
+    scene, result = porous_still_water
+    _assert_level_kept(scene, *_gauge_levels_at_rest_and_late(scene, result))
 
 
 @pytest.mark.parametrize(
@@ -631,5 +641,4 @@ def test_porous_still_water_level_does_not_drift_at_half_the_spacing(porous_stil
         "dp / 4",
         dp,
     )
-    assert np.allclose(first, scene.geometry.water_depth, atol=0.1 * dp)
-    assert np.allclose(late, first, atol=0.25 * dp), (first, late)
+    _assert_level_kept(scene, first, late)

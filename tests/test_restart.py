@@ -43,21 +43,23 @@ def _sets(overrides):
     return [item for k, v in overrides.items() for item in ("--set", f"{k}={v}")]
 
 
+def _wait_until(ready, proc, what, timeout=240.0):
+    """Poll ``ready()`` while ``proc`` runs; fail if it exits first or ``timeout`` s pass."""
+    deadline = time.monotonic() + timeout
+    while not ready():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"{what} did not happen"
+        time.sleep(0.05)
+
+
 def _wait_for(path, proc, timeout=240.0):
-    deadline = time.monotonic() + timeout
-    while not path.exists():
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, f"{path} did not appear"
-        time.sleep(0.05)
+    _wait_until(path.exists, proc, f"{path} appearing", timeout)
 
 
-def _wait_for_index(out, frames, proc, timeout=240.0):
+def _wait_for_index(out, frames, proc):
     """Wait until the run's index ``particles.h5`` names at least ``frames`` frames."""
-    deadline = time.monotonic() + timeout
-    while not ((out / "particles.h5").exists() and len(read_run(out)) >= frames):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, f"{out} did not reach {frames} frames"
-        time.sleep(0.05)
+    index = out / "particles.h5"
+    _wait_until(lambda: index.exists() and len(read_run(out)) >= frames, proc, f"{index} naming {frames} frames")
 
 
 def _assert_same_frames(a, b):
