@@ -341,21 +341,14 @@ def pore_pressure_acceleration(
     return -jnp.sum(terms, axis=1)
 
 
-def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, extended, offset, inertia=None):
-    """``-(B_i^-1 sum_j V_j (P_j - P_i) grad_i W_ij) / rho_i`` ``[n, 2]``, exact for linear P on any support.
+def renormalised_pressure_gradient(pairs: Pairs, pressure, density, mass, extended, offset):
+    """``B_i^-1 sum_j V_j (P_j - P_i) grad_i W_ij`` ``[n, 2]`` [Pa/m], exact for linear P on any support.
 
-    ``V_j = m_j / rho_j``; ``inertia`` replaces ``rho_i`` in the division (the
-    water density ``rho_w`` in a porous medium, see :func:`laplacian_coefficients`).
-
-    ``B_i = sum_j V_j grad_i W_ij (x) (r_j - r_i)`` (kernel-gradient
-    renormalisation; Bonet & Lok 1999). Used for free-surface particles
-    (step.corrector): they carry P = 0 and see water on one side only, and
-    the symmetric form then supplies only about half of the hydrostatic
-    gradient, so surface particles sink until their summation density crosses
-    theta and their Dirichlet flag flickers on and off (observed in still
-    water). Returns ``(acceleration, ok)``; ``ok`` ``[n]`` is false where ``B``
-    is near singular (neighbours that no longer span the plane: a droplet),
-    and the caller keeps the symmetric form there.
+    ``V_j = m_j / rho_j``; ``B_i = sum_j V_j grad_i W_ij (x) (r_j - r_i)``
+    (kernel-gradient renormalisation; Bonet & Lok 1999). Dummies and dry walls
+    enter with ``P_j = P_i + offset_ij``. Returns ``(gradient, ok)``; ``ok``
+    ``[n]`` is false where ``B`` is near singular (neighbours that no longer
+    span the plane: a droplet), and the gradient there is not to be used.
     """
     idx = pairs.idx
     valid = idx < pressure.shape[0]
@@ -373,5 +366,47 @@ def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, ex
         jnp.stack([b[:, 1, 1] * g[:, 0] - b[:, 0, 1] * g[:, 1], -b[:, 1, 0] * g[:, 0] + b[:, 0, 0] * g[:, 1]], axis=-1)
         / safe[:, None]
     )
+    return grad, ok
+
+
+def renormalised_pressure_acceleration(pairs: Pairs, pressure, density, mass, extended, offset, inertia=None):
+    """``-(renormalised grad P)_i / rho_i`` ``[n, 2]`` (:func:`renormalised_pressure_gradient`).
+
+    ``inertia`` replaces ``rho_i`` in the division (the water density ``rho_w``
+    in a porous medium, see :func:`laplacian_coefficients`). Used for
+    free-surface particles (step.corrector): they carry P = 0 and see water on
+    one side only, and the symmetric form then supplies only about half of the
+    hydrostatic gradient, so surface particles sink until their summation
+    density crosses theta and their Dirichlet flag flickers on and off
+    (observed in still water). Returns ``(acceleration, ok)``; where not
+    ``ok`` the caller keeps the symmetric form.
+    """
+    grad, ok = renormalised_pressure_gradient(pairs, pressure, density, mass, extended, offset)
     rho = density if inertia is None else inertia
     return -grad / (rho[:, None] if jnp.ndim(rho) else rho), ok
+
+
+def cut_support_correction(pairs: Pairs, coeff, gradient) -> jnp.ndarray:
+    """``(sum_j b_ij r_ij) . G_i`` ``[n]``: the SPH Laplacian's error for a linear field of gradient G_i.
+
+    For ``P`` linear, ``P_j - P_i = -G . r_ij`` (``r_ij = r_i - r_j``), so the
+    Laplacian of the module docstring returns ``-(sum_j b_ij r_ij) . G``
+    instead of zero. The first moment ``sum_j b_ij r_ij`` vanishes on a full,
+    symmetric support (and the dummies complete it at walls), but not where the
+    support is cut by the free surface: there the hydrostatic field itself is
+    not a solution of the discrete equation. Subtracting this term from the
+    source (with G the renormalised gradient of the previous step's pressure,
+    exact for linear P on a cut support) makes the equation consistent for
+    linear fields while the operator stays the same symmetric matrix.
+
+    Measured on still water (tank 0.2 m x 0.3 m deep, dp = 0.01 m, theta =
+    0.9, RMS fluid speed at 1 s): 0.13 -> 0.05 mm/s at h = 1.2 dp, 6.4 -> 0.08
+    mm/s at h = 1.4 dp and 11.9 -> 0.26 mm/s at h = 1.714 dp (the clear water
+    of a porous scene). Without it the surface row rose steadily (0.4 mm in
+    1 s at 1.2 dp, 1 mm in 0.6 s at 1.714 dp) and the rows below it moved in
+    alternation until a standing wave took over: the surface row is a
+    Dirichlet row, and the pressure below it settled where the velocity
+    divergence of the rising row balanced the Laplacian's error.
+    """
+    moment = jnp.sum(coeff[..., None] * pairs.dx, axis=1)
+    return jnp.sum(moment * gradient, axis=-1)

@@ -30,6 +30,7 @@ from .physics.resistance import ergun_coefficients, implicit_drag
 from .physics.turbulence import sps_divergence, sps_stress_over_density, velocity_gradient
 from .physics.viscosity import laminar_viscosity, no_slip_factor
 from .pressure import (
+    cut_support_correction,
     dry_walls,
     dummy_pressure,
     laplacian_coefficients,
@@ -38,6 +39,7 @@ from .pressure import (
     ppe_source,
     pressure_acceleration,
     renormalised_pressure_acceleration,
+    renormalised_pressure_gradient,
     solve_pressure,
     summation_density,
     velocity_divergence,
@@ -170,7 +172,16 @@ def predictor(config: StepConfig, r, u, idx, local: Local, particles: Particles,
 
 
 def pressure_system(
-    config: StepConfig, r_star, u_star, idx, local: Local, particles: Particles, params: Params, dt, body_accel
+    config: StepConfig,
+    r_star,
+    u_star,
+    idx,
+    local: Local,
+    particles: Particles,
+    params: Params,
+    dt,
+    body_accel,
+    p_prev,
 ):
     """Steps 3-5 up to the solve: summation density, free surface and the PPE at r*.
 
@@ -186,6 +197,14 @@ def pressure_system(
     multiplied by ``Nw_i`` so that the operator stays symmetric. The hydrostatic
     field then still balances ``u* = dt g`` where Nw varies along g (a sloping
     beach face, the bed under a medium): ``div(Nw g) = g . grad Nw`` on both sides.
+
+    In the rows whose support the free surface cuts (``truncated``) the source
+    carries the Laplacian's error for the local linear part of the pressure,
+    taken from ``p_prev``, the previous step's pressure
+    (:func:`~isph_jax.pressure.cut_support_correction`). With a porous medium
+    the moment is taken at the particle's own Nw_i rather than with the pairs'
+    harmonic means: the moment of those, ``g . grad Nw`` for the hydrostatic
+    field, is the medium's part of the equation, not an error.
     """
     fluid, dummy, mass, h = particles.fluid, particles.dummy, params.mass, params.h
     rho = local.density
@@ -230,6 +249,13 @@ def pressure_system(
     # An extended neighbour j enters row i with P_j = P_i + rho_w g . (r_j - r_i).
     g_eff = gather(params.gravity - body_accel, idx)
     offset = jnp.where(extended, params.density * jnp.sum(-pairs.dx * g_eff, axis=-1), 0.0)
+    if config.porous is None:
+        moment_coeff = coeff
+    else:
+        uniform = jnp.ones_like(local.porosity)
+        moment_coeff = laplacian_coefficients(pairs, rho, mass, h, params.density, uniform) * local.porosity[:, None]
+    grad_prev, ok = renormalised_pressure_gradient(pairs, p_prev, rho, mass, extended, offset)
+    source = source - jnp.where(truncated & ok, cut_support_correction(pairs, moment_coeff, grad_prev), 0.0)
     return PressureSystem(pairs, coeff, source, ~dummy & ~dry & ~surface, surface, extended, offset, truncated)
 
 
@@ -336,7 +362,7 @@ def make_step(config: StepConfig):
         medium = particles.medium if config.porous is not None else None
         local = local_medium(medium, r, params, periodic, particles.fluid)
         u_star, r_star, acc, body_accel = predictor(config, r, u, idx, local, particles, params, state.time, dt)
-        system = pressure_system(config, r_star, u_star, idx, local, particles, params, dt, body_accel)
+        system = pressure_system(config, r_star, u_star, idx, local, particles, params, dt, body_accel, state.pressure)
         p, residual = pressure_solve(config, system, state.pressure, r_star, particles, params, body_accel)
         porous = config.porous is not None
         u_new, r_new, dt_next = corrector(system, p, r, u, u_star, r_star, acc, local, particles, params, dt, porous)

@@ -78,7 +78,10 @@ def test_the_spread_criterion_adds_no_particle_in_water_at_rest():
         @jax.jit
         def surface(threshold, sim=sim, p=p, r=r, idx=idx, local=local, rest=rest):
             params = p._replace(spread_threshold=threshold)
-            return pressure_system(sim.config, r, rest, idx, local, sim.particles, params, sim.state.dt, rest).surface
+            pressure = sim.state.pressure
+            return pressure_system(
+                sim.config, r, rest, idx, local, sim.particles, params, sim.state.dt, rest, pressure
+            ).surface
 
         by_density, both = np.asarray(surface(jnp.zeros_like(p.theta))), np.asarray(surface(p.spread_threshold))
         assert float(p.spread_threshold) == 1.0 and by_density.sum() > 0, name

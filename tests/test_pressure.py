@@ -9,9 +9,11 @@ from isph_jax.kernels import SUPPORT
 from isph_jax.neighbours import allocate, update
 from isph_jax.pairs import gather, pair_geometry
 from isph_jax.pressure import (
+    cut_support_correction,
     dry_walls,
     laplacian_coefficients,
     pressure_acceleration,
+    renormalised_pressure_gradient,
     solve_pressure,
     velocity_divergence,
 )
@@ -106,6 +108,48 @@ def test_projection_removes_divergence_of_a_linear_field_on_a_lattice():
     np.testing.assert_allclose(acc[interior, 1], 9.81 * lattice_gradient_factor(1 / 1.2, "square"), rtol=1e-10)
     np.testing.assert_allclose(acc[interior, 0], 0.0, atol=1e-9)
     assert gather(p, idx).shape == idx.shape
+
+
+def test_linear_pressure_solves_the_corrected_equation_on_a_cut_support():
+    """P = rho g (z_top - z) + 50 x (Pa) on a lattice whose support is cut on every side, at h = 1.714 dp.
+
+    The field is linear, so its Laplacian is zero: with zero source and the exact field as the
+    Dirichlet value on the top row, the discrete equation should return it. The SPH Laplacian alone
+    does not (its first moment does not vanish where the support is cut); with
+    ``cut_support_correction`` (the gradient from ``renormalised_pressure_gradient`` of the same
+    field, exact for linear P) in the source, the solve returns the field to the CG tolerance
+    (measured: 0.94 of rho g 0.16 off without, 2e-14 with).
+    """
+    dp = 0.01
+    h = 1.2 / np.sqrt(0.49) * dp
+    pos = square_lattice(16, dp)
+    spec = allocate(pos, SUPPORT * h, ((0, 0.16), (0, 0.16)))
+    idx, _, _ = update(jnp.asarray(pos), spec)
+    pairs = pair_geometry(jnp.asarray(pos), idx, h, None)
+    n = len(pos)
+    rho, mass = jnp.full(n, 1000.0), 1000.0 * dp**2
+    coeff = laplacian_coefficients(pairs, rho, mass, h)
+    top = pos[:, 1] > pos[:, 1].max() - 1e-9
+    exact = 1000.0 * 9.81 * (pos[:, 1].max() - pos[:, 1]) + 50.0 * pos[:, 0]
+    unknown = jnp.asarray(~top)
+    none = jnp.zeros_like(coeff, bool)
+    offset = jnp.zeros_like(coeff)
+    # Dirichlet values other than zero: move the top row's exact values into the source.
+    known = jnp.where(jnp.asarray(top), jnp.asarray(exact), 0.0)
+    lifted = -jnp.sum(coeff * gather(known, idx) * gather(jnp.asarray(top), idx), axis=1)
+    grad, ok = renormalised_pressure_gradient(pairs, jnp.asarray(exact), rho, mass, none, offset)
+    assert bool(jnp.all(ok))
+    np.testing.assert_allclose(np.asarray(grad), np.broadcast_to([50.0, -9810.0], (n, 2)), rtol=1e-9, atol=1e-6)
+
+    def solved(source):
+        sol = solve_pressure(pairs, coeff, source + lifted, unknown, none, offset, jnp.zeros(n), 1e-12, 5000)
+        return np.asarray(sol.pressure)[~top]
+
+    scale = 1000.0 * 9.81 * 0.16
+    plain = np.abs(solved(jnp.zeros(n)) - exact[~top]).max() / scale
+    corrected = np.abs(solved(-cut_support_correction(pairs, coeff, grad)) - exact[~top]).max() / scale
+    assert plain > 1e-3  # the uncorrected equation is not solved by the linear field
+    assert corrected < 1e-9
 
 
 def test_dry_walls_are_the_wall_particles_without_water_standing_above_them():

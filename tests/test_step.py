@@ -78,7 +78,8 @@ def test_dry_walls_continue_fluid_rows_and_anchor_wall_rows():
     local = local_medium(None, st.position, params, None, p.fluid)
     dt = jnp.asarray(2.5e-4)
     u_star = jnp.where(p.fluid[:, None], dt * params.gravity, 0.0)
-    system = pressure_system(sim.config, st.position, u_star, idx, local, p, params, dt, jnp.zeros_like(st.position))
+    zero = jnp.zeros_like(st.position)
+    system = pressure_system(sim.config, st.position, u_star, idx, local, p, params, dt, zero, st.pressure)
     n = len(p.kind)
     fluid, wall, dummy = (np.asarray(a) for a in (p.fluid, p.wall, p.dummy))
     dry = np.asarray(dry_walls(system.pairs, p.fluid, p.wall, params.gravity, params.dp))
@@ -124,7 +125,7 @@ def test_suction_beside_the_free_surface_is_set_to_zero_and_nothing_else_changes
     u_z = 20.0 * jnp.maximum(z - (top - 0.02), 0.0)
     u_star = jnp.where(p.fluid[:, None], jnp.stack([jnp.zeros_like(z), u_z], axis=1) + dt * params.gravity, 0.0)
     zero = jnp.zeros_like(st.position)
-    system = pressure_system(sim.config, st.position, u_star, idx, local, p, params, dt, zero)
+    system = pressure_system(sim.config, st.position, u_star, idx, local, p, params, dt, zero, st.pressure)
     solve = {
         keep: pressure_solve(
             dataclasses.replace(sim.config, surface_suction=keep), system, st.pressure, st.position, p, params, zero

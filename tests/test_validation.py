@@ -121,6 +121,52 @@ def test_still_water_max_speed(still_water, validation):
     assert speed.max() < limit
 
 
+@pytest.mark.parametrize(
+    ("h_over_dp", "theta"),
+    [(1.4, 0.97), (1.2 / np.sqrt(0.49), 0.9)],
+    ids=["h=1.4dp", "h=1.714dp"],
+)
+def test_still_water_stays_still_with_a_wider_kernel(h_over_dp, theta, validation):
+    """The max-speed criterion of still water at wider kernels: 1.4 dp (linear waves keep their period,
+    see README) and 1.2 dp / sqrt(0.49) = 1.714 dp, the clear water of a porous scene at Nw = 0.49.
+
+    Tank 0.2 m x 0.3 m deep, dp = 0.01 m (608 fluid particles), 1 s. At 1.714 dp the second row's
+    summation-density ratio is 0.947 on the lattice, so theta = 0.9 keeps it off the free surface (the
+    porous scenes' test at each particle's own lattice reads 0.996 there). Before the cut-support
+    correction of the PPE source (``pressure.cut_support_correction``) the surface row rose steadily
+    and the water below it moved in alternating rows until a standing wave took over: largest speed
+    at 1 s 0.15 m/s at 1.714 dp (theta = 0.9); measured with it 0.0006 / 0.0024 m/s, limit 0.0086 m/s.
+    """
+    scene = isph.load_scene(
+        "still-water",
+        dp=0.01,
+        tank_length=0.2,
+        water_depth=0.3,
+        t_end=1.0,
+        output_interval=0.1,
+        h_over_dp=h_over_dp,
+        theta=theta,
+    )
+    result = isph.run(scene)
+    assert result.summary["status"] == "ok"
+    last = result.frames[-1]
+    fluid = last.kind == Kind.FLUID
+    h0 = scene.geometry.water_depth
+    speed = np.linalg.norm(last.velocity[fluid], axis=1)
+    limit = 0.005 * np.sqrt(G * h0)
+    validation(
+        f"core-still-water-wide-kernel-{h_over_dp:.3f}",
+        f"still water at h = {h_over_dp:.3f} dp, largest speed at 1 s",
+        "",
+        "max speed < 0.5 % sqrt(g h0)",
+        f"max speed {speed.max():.4f} m/s ({speed.max() / np.sqrt(G * h0):.2%} of sqrt(g h0))",
+        speed.max() < limit,
+        "0.5 %",
+        scene.numerics.dp,
+    )
+    assert speed.max() < limit
+
+
 def _ax(scene):
     from isph_jax.scene.build import fitted_spacing
 
