@@ -399,10 +399,10 @@ def cut_support_correction(pairs: Pairs, coeff, gradient) -> jnp.ndarray:
     exact for linear P on a cut support) makes the equation consistent for
     linear fields while the operator stays the same symmetric matrix.
 
-    Measured on still water (tank 0.2 m x 0.3 m deep, dp = 0.01 m, theta =
-    0.9, RMS fluid speed at 1 s): 0.13 -> 0.05 mm/s at h = 1.2 dp, 6.4 -> 0.08
-    mm/s at h = 1.4 dp and 11.9 -> 0.26 mm/s at h = 1.714 dp (the clear water
-    of a porous scene). Without it the surface row rose steadily (0.4 mm in
+    Measured on still water (tank 0.2 m x 0.3 m deep, dp = 0.01 m, RMS fluid
+    speed at 1 s): 0.13 -> 0.05 mm/s at h = 1.2 dp and 11.9 -> 0.26 mm/s at
+    h = 1.714 dp (the clear water of a porous scene) with theta = 0.9, 9.1 ->
+    0.08 mm/s at h = 1.4 dp with theta = 0.97. Without it the surface row rose steadily (0.4 mm in
     1 s at 1.2 dp, 1 mm in 0.6 s at 1.714 dp) and the rows below it moved in
     alternation until a standing wave took over: the surface row is a
     Dirichlet row, and the pressure below it settled where the velocity
