@@ -18,15 +18,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="known: the reservoir's mean level (x < 0.25 m) rises by 1.27 mm between t = 1.2 and 1.4 s, just above "
-    "the dp / 4 = 1.25 mm allowed (2026-12-21, with the free-surface test of porous scenes at two kernel widths and "
-    "theta = 0.97; +0.4 mm before, with theta = 0.9); the RMS surface errors moved by at most 0.1 cm (3.2 - 2.1 cm) "
-    "and the reservoir still falls by 32.0 mm from 0.4 to 2.0 s",
-)
 def test_porous_dam_break_free_surface_against_liu_1999(tmp_path, validation):
+    """Liu et al. (1999) at dp = 0.005 m: RMS surface error per measured time; the reservoir drains.
+
+    Measured 2026-12-21 with the cut-support correction of the PPE: RMS 3.2 - 2.1 cm over 0.2 - 2.2 s;
+    the reservoir's mean level falls by 31.5 mm from 0.4 to 2.0 s (the measured surfaces: 45.9 mm) and
+    never rises between measured times (largest change -0.5 mm); the downstream layer +10.7 mm at 2 s.
+    On the build before, the level rose once, by 1.27 mm between 1.2 and 1.4 s (dp / 4 = 1.25 mm).
+    """
     import porous_dam_break as bench
 
     if not bench.DATA.exists():

@@ -13,6 +13,8 @@ converged at this spacing: R/h0 = 0.358 / 0.394 / 0.394 / 0.393 at dp = 0.02 / 0
 gives 0.575 / 0.589 at dp = 0.01 / 0.005 m (-24.4 / -22.6 %), so most of what is left against the law there
 is not resolution; the small wave (H/h0 = 0.1, two spacings high at dp = 0.01 m) gives 0.264 / 0.247
 (+12.6 / +5.1 %).
+These spacings were run on the build before the cut-support correction of the PPE (2026-12-21); on
+it, dp = 0.01 m gives R/h0 = 0.259 / 0.402 / 0.611 at H/h0 = 0.1 / 0.163 / 0.25 (+10.4 / -8.1 / -19.7 %).
 """
 
 from __future__ import annotations
@@ -23,13 +25,15 @@ import isph_jax as isph
 from isph_jax.runup import LAW_NAMES
 
 CASES = [
-    # +12.6 % (R/h0 0.264 against 0.235) on 2026-12-20 with no suction next to the free surface; +6.6 % (0.250)
+    # +10.4 % (R/h0 0.259 against 0.235) on 2026-12-21 with the cut-support correction of the PPE; +12.6 % (0.264)
+    # on 2026-12-20 with no suction next to the free surface; +6.6 % (0.250)
     # before, with even boundary rows through the toe and no wall-plane form beside it; +9.0 % (0.256) before,
     # with the wall-plane form of the pressure gradient everywhere (`benchmarks/runup_laws.py --cases steep:0.1`,
     # the same run); +25.0 % before that, when the wall lattice
     # held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
     ("steep-solid", 0.1, "li_raichlen"),
-    # -9.9 % (R/h0 0.394 against 0.438) on 2026-12-20 with no suction next to the free surface; -10.1 % (0.393)
+    # -8.1 % (R/h0 0.402 against 0.438) on 2026-12-21 with the cut-support correction of the PPE; -9.9 % (0.394)
+    # on 2026-12-20 with no suction next to the free surface; -10.1 % (0.393)
     # with the toe rows; -8.4 % (0.401) before; -0.7 % (0.435) before
     # the wall-plane form of the pressure gradient; -3.3 % before the spread test of the free surface.
     ("steep-solid", 0.163, "li_raichlen"),
@@ -41,8 +45,9 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "known: the runup grows less with H than the law; -24.4 % at dp = 0.01 m (R/h0 0.575 against "
-                "0.761, 2026-12-20) and -22.6 % at the study's dp = 0.005 m (0.589; `isph-jax run steep-solid "
+                "known: the runup grows less with H than the law; -19.7 % at dp = 0.01 m (R/h0 0.611 against "
+                "0.761, 2026-12-21, with the cut-support correction of the PPE; -24.4 %, 0.575, on 2026-12-20) and "
+                "-22.6 % at the study's dp = 0.005 m on the build before (0.589; `isph-jax run steep-solid "
                 "--set wave.height_ratio=0.25 --set dp=0.005`, 19,223 fluid particles, 2,548 s): it barely "
                 "shrinks with dp; -23.7 % before the clamp of suction next to the free surface, -21.2 % with "
                 "the wall-plane form of the pressure gradient everywhere, -18.1 % before it"
