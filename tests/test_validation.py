@@ -103,14 +103,21 @@ def test_still_water_max_speed(still_water, validation):
     wall: 0.020 m/s at 1 s.
     """
     scene, result = still_water
+    _assert_largest_speed_below_limit(
+        scene, result, validation, "core-still-water-max-speed", "still water, largest speed at 1 s"
+    )
+
+
+def _assert_largest_speed_below_limit(scene, result, validation, row, title):
+    """The largest fluid speed of the last frame is below 0.5 % of sqrt(g h0) (recorded as ``row``)."""
     last = result.frames[-1]
     fluid = last.kind == Kind.FLUID
     h0 = scene.geometry.water_depth
     speed = np.linalg.norm(last.velocity[fluid], axis=1)
     limit = 0.005 * np.sqrt(G * h0)
     validation(
-        "core-still-water-max-speed",
-        "still water, largest speed at 1 s",
+        row,
+        title,
         "",
         "max speed < 0.5 % sqrt(g h0)",
         f"max speed {speed.max():.4f} m/s ({speed.max() / np.sqrt(G * h0):.2%} of sqrt(g h0))",
@@ -149,22 +156,13 @@ def test_still_water_stays_still_with_a_wider_kernel(h_over_dp, theta, validatio
     )
     result = isph.run(scene)
     assert result.summary["status"] == "ok"
-    last = result.frames[-1]
-    fluid = last.kind == Kind.FLUID
-    h0 = scene.geometry.water_depth
-    speed = np.linalg.norm(last.velocity[fluid], axis=1)
-    limit = 0.005 * np.sqrt(G * h0)
-    validation(
+    _assert_largest_speed_below_limit(
+        scene,
+        result,
+        validation,
         f"core-still-water-wide-kernel-{h_over_dp:.3f}",
         f"still water at h = {h_over_dp:.3f} dp, largest speed at 1 s",
-        "",
-        "max speed < 0.5 % sqrt(g h0)",
-        f"max speed {speed.max():.4f} m/s ({speed.max() / np.sqrt(G * h0):.2%} of sqrt(g h0))",
-        speed.max() < limit,
-        "0.5 %",
-        scene.numerics.dp,
     )
-    assert speed.max() < limit
 
 
 def _ax(scene):
