@@ -407,6 +407,12 @@ def cut_support_correction(pairs: Pairs, coeff, gradient) -> jnp.ndarray:
     alternation until a standing wave took over: the surface row is a
     Dirichlet row, and the pressure below it settled where the velocity
     divergence of the rising row balanced the Laplacian's error.
+
+    Known cost, not fixed yet: breaking waves on the 1:20 slope run up a
+    third lower with it (dp = 0.01 m, R/h0 0.271 / 0.348 at H/h0 = 0.188 /
+    0.28 against 0.374 / 0.514 without), mostly from its wall rows under the
+    swash (at dp = 0.02 m, H/h0 = 0.28: 0.462 without, 0.277 in every row,
+    0.416 in fluid rows only); see the README's known limitations.
     """
     moment = jnp.sum(coeff[..., None] * pairs.dx, axis=1)
     return jnp.sum(moment * gradient, axis=-1)
