@@ -117,10 +117,8 @@ def validation_table(results: Path) -> str:
         body.append([group, "; ".join(references), result, ", ".join(dps), status])
     dates = sorted(m["date"][:10] for m in rows.values())
     table = _rows_table(["check", "reference", "result", "dp", "status"], body)
-    return table + (
-        f"\n\n{len(rows)} measurements recorded by `pytest --record-validation` between {dates[0]} and "
-        f"{dates[-1]} (float64, CPU)."
-    )
+    when = f"on {dates[0]}" if dates[0] == dates[-1] else f"between {dates[0]} and {dates[-1]}"
+    return table + f"\n\n{len(rows)} measurements recorded by `pytest --record-validation` {when} (float64, CPU)."
 
 
 def _pct(x: float | None) -> str:
