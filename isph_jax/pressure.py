@@ -40,23 +40,77 @@ import jax.numpy as jnp
 
 from .pairs import Pairs, gather
 
+# A wall whose normal is within 45 degrees of the vertical carries the water's weight (a bed,
+# a beach face); see :func:`bed_rows`.
+BED_COSINE = 0.7071067811865476
 
-def velocity_divergence(pairs: Pairs, velocity, density, mass) -> jnp.ndarray:
-    """``(div u)_i = -(1/rho_i) sum_j m_j u_ij . grad_i W_ij`` ``[n]`` [1/s]."""
+
+def bed_rows(wall, normal, gravity) -> jnp.ndarray:
+    """Wall particles of beds and beach faces, ``[n]`` bool: normal within 45 degrees of ``-g``.
+
+    These are the rows in which :func:`velocity_divergence` counts only the
+    wall-normal part of the relative velocity (:func:`impermeable_part`).
+    Without gravity, or with a body force along the walls (the periodic
+    channels), no wall is a bed.
+    """
+    g_norm = jnp.sqrt(jnp.sum(gravity * gravity))
+    up = -gravity / jnp.where(g_norm > 0, g_norm, 1.0)
+    return wall & (jnp.sum(normal * up, axis=-1) > BED_COSINE)
+
+
+def impermeable_part(v_ij, rows, normal) -> jnp.ndarray:
+    """``v_ij`` ``[n, c, 2]`` with only its part along ``normal_i`` in the ``rows`` ``[n]`` bool.
+
+    For a wall particle i, what the wall imposes on the continuity equation is
+    that water does not pass through it: water sliding along the wall does
+    not compress the wall particle's support. On a lattice of wall particles
+    the sum ``sum_j V_j grad_i W_ij`` has a tangential ripple of the lattice's
+    period, and the tangential part of ``u_ij`` turned it into a divergence
+    that changed sign as each water particle passed over a wall particle; the
+    wall pressure answering it (held at P >= 0 beside the free surface) braked
+    the water sliding over the bed. Measured on a sheet of water 2.6 spacings
+    thick sliding at 2.5 m/s over a flat bed (dp = 0.01 m, SPS off): it kept
+    33 % of its momentum after 0.6 s with the full relative velocity and
+    99.4 % with the normal part in the bed rows (a frictionless bed keeps all
+    of it; the laminar Stokes layer takes 0.2 %). Taking the tangential part
+    out in the fluid rows instead changed nothing (32 %).
+
+    Only the rows of beds (:func:`bed_rows`): at the vertical walls of the
+    still-water tank (dp = 0.01 m, h = 1.2 dp) the same change let the
+    staggered column of the hexagonal lattice next to the wall drift along
+    it (largest speed 0.0003 -> 0.087 m/s at 1 s), while with the bed rows
+    alone it stayed at 0.0005 m/s at 0.6 s. At a bed the tangential direction
+    is horizontal and the still water's pressure does not vary along it.
+    """
+    n = normal[:, None, :]
+    return jnp.where(rows[:, None, None], jnp.sum(v_ij * n, axis=-1, keepdims=True) * n, v_ij)
+
+
+def velocity_divergence(pairs: Pairs, velocity, density, mass, slip_rows=None, normal=None) -> jnp.ndarray:
+    """``(div u)_i = -(1/rho_i) sum_j m_j u_ij . grad_i W_ij`` ``[n]`` [1/s].
+
+    With ``slip_rows`` ``[n]`` bool and ``normal`` ``[n, 2]``, only the part of
+    ``u_ij`` along ``normal_i`` counts in those rows (:func:`impermeable_part`).
+    """
     u_ij = velocity[:, None, :] - gather(velocity, pairs.idx)
+    if slip_rows is not None:
+        u_ij = impermeable_part(u_ij, slip_rows, normal)
     return -mass / density * jnp.sum(jnp.sum(u_ij * pairs.grad_w, axis=-1), axis=1)
 
 
-def pore_water_divergence(pairs: Pairs, velocity, volume, porosity) -> jnp.ndarray:
+def pore_water_divergence(pairs: Pairs, velocity, volume, porosity, slip_rows=None, normal=None) -> jnp.ndarray:
     """``div(Nw u)_i / Nw_i = -(1/Nw_i) sum_j V_j (Nw_i u_i - Nw_j u_j) . grad_i W_ij`` ``[n]`` [1/s].
 
     The incompressibility of the pore water with intrinsic velocities u: the Darcy
     flux ``Nw u`` is what is divergence-free, so water crossing the medium's
     surface speeds up by 1/Nw instead of being held at the clear-water speed.
-    Where Nw is uniform it is ``-sum_j V_j u_ij . grad_i W_ij``.
+    Where Nw is uniform it is ``-sum_j V_j u_ij . grad_i W_ij``. ``slip_rows``
+    and ``normal`` as in :func:`velocity_divergence`.
     """
     flux = porosity[:, None] * velocity
     f_ij = flux[:, None, :] - gather(flux, pairs.idx)
+    if slip_rows is not None:
+        f_ij = impermeable_part(f_ij, slip_rows, normal)
     return -jnp.sum(gather(volume, pairs.idx) * jnp.sum(f_ij * pairs.grad_w, axis=-1), axis=1) / porosity
 
 

@@ -30,6 +30,7 @@ from .physics.resistance import ergun_coefficients, implicit_drag
 from .physics.turbulence import sps_divergence, sps_stress_over_density, velocity_gradient
 from .physics.viscosity import laminar_viscosity, no_slip_factor
 from .pressure import (
+    bed_rows,
     cut_support_correction,
     dry_walls,
     dummy_pressure,
@@ -198,6 +199,11 @@ def pressure_system(
     field then still balances ``u* = dt g`` where Nw varies along g (a sloping
     beach face, the bed under a medium): ``div(Nw g) = g . grad Nw`` on both sides.
 
+    In the wall rows of beds and beach faces (:func:`~isph_jax.pressure.bed_rows`)
+    the divergence counts only the wall-normal part of the relative velocity
+    (:func:`~isph_jax.pressure.impermeable_part`): water sliding over a bed
+    does not compress it.
+
     In the rows whose support the free surface cuts (``truncated``) the source
     carries the Laplacian's error for the local linear part of the pressure,
     taken from ``p_prev``, the previous step's pressure
@@ -209,11 +215,12 @@ def pressure_system(
     fluid, dummy, mass, h = particles.fluid, particles.dummy, params.mass, params.h
     rho = local.density
     pairs = pair_geometry(r_star, idx, h, config.neighbours.periodic_length)
+    beds = bed_rows(particles.wall, particles.wall_normal, params.gravity)
     if config.porous is None:
         rho_star = summation_density(pairs, mass, local.lattice_sum)
         ratio = surface_density_ratio(pairs, params.dp, local.lattice_sum)
         volume = mass / rho
-        div = velocity_divergence(pairs, u_star, rho, mass)
+        div = velocity_divergence(pairs, u_star, rho, mass, beds, particles.wall_normal)
     else:
         # Every neighbour weighted by its apparent volume (see porous_surface_ratio):
         # the compression measure rho*/rho0 is the volume fraction the support holds. The
@@ -224,7 +231,7 @@ def pressure_system(
         ratio = porous_free_surface_ratio(
             fill, pairs, volume, h, params.porosity, local.porosity, params.surface_lattice_sum
         )
-        div = pore_water_divergence(pairs, u_star, volume, local.porosity)
+        div = pore_water_divergence(pairs, u_star, volume, local.porosity, beds, particles.wall_normal)
     div = div / local.gradient_factor
     # Wall particles are unknowns while water stands above them (dry_walls). A dry wall
     # continues a fluid row's own pressure hydrostatically, like a dummy; in a wall row it

@@ -9,11 +9,13 @@ expected failure.
 What is known about each is in its reason string and in the README.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 import isph_jax as isph
-from isph_jax import Kind, sloshing
+from isph_jax import Kind, simulate, sloshing
 
 from .helpers import load_reference
 
@@ -224,6 +226,55 @@ def test_dam_break_runs_and_front_advances(dam_break):
     _, Z = _front(result.frames, result.summary["geometry_built"]["column_width"], _ax(scene))
     before_wall = Z < 0.95 * scene.geometry.tank_length / scene.geometry.column_width
     assert np.all(np.diff(Z[before_wall]) > 0)
+
+
+def test_sheet_slides_over_a_flat_bed_without_losing_momentum(monkeypatch, validation):
+    # A sheet of water 0.6 m long and 2.6 spacings thick (dp = 0.01 m, 156 particles) sliding at
+    # U = 2.5 m/s over the flat bed of a 3 m tank, SPS off. U > 2 sqrt(g h) = 1.0 m/s, so the sheet
+    # leaves the tank's left wall at once and, until its front reaches the right wall (after
+    # 0.7 s), nothing but the bed touches it: its horizontal momentum is conserved up to the
+    # laminar Stokes layer, 2 rho U sqrt(nu t / pi) per unit width = 0.2 % of it at 0.6 s. The
+    # tolerance, 1 %, is five times that: this is the numerical friction of a particle bed
+    # (thin water on a beach, the swash of a runup), which kept 33 % of the momentum when the
+    # wall rows counted the water sliding over them as compression.
+    U, dp = 2.5, 0.01
+    build = simulate.build_layout
+
+    def sliding(scene):
+        layout = build(scene)
+        velocity = np.array(layout.velocity, copy=True)
+        velocity[layout.kind == Kind.FLUID, 0] = U
+        return dataclasses.replace(layout, velocity=velocity)
+
+    monkeypatch.setattr(simulate, "build_layout", sliding)
+    scene = isph.load_scene(
+        "dam-break",
+        dp=dp,
+        t_end=0.6,
+        output_interval=0.05,
+        column_width=0.6,
+        column_height=0.026,
+        tank_length=3.0,
+        tank_height=0.2,
+        turbulence=False,
+    )
+    result = isph.run(scene)
+    assert result.summary["status"] == "ok"
+    first, last = result.frames[0], result.frames[-1]
+    fluid = first.kind == Kind.FLUID
+    assert fluid.sum() > 100 and last.position[fluid, 0].max() < 2.9  # the front has not reached the wall
+    kept = last.velocity[fluid, 0].mean() / first.velocity[fluid, 0].mean()
+    validation(
+        "core-sheet-momentum",
+        "sheet sliding over a flat bed at 2.5 m/s, t = 0.6 s",
+        "",
+        "horizontal momentum conserved (Stokes layer 0.2 %)",
+        f"momentum kept {kept:.2%}",
+        abs(1 - kept) < 0.01,
+        "1 %",
+        dp,
+    )
+    assert abs(1 - kept) < 0.01
 
 
 def poiseuille_velocity(z, t, L, F, nu, terms=100):
