@@ -71,7 +71,7 @@ def impermeable_part(v_ij, rows, normal) -> jnp.ndarray:
     the water sliding over the bed. Measured on a sheet of water 2.6 spacings
     thick sliding at 2.5 m/s over a flat bed (dp = 0.01 m, SPS off): it kept
     33 % of its momentum after 0.6 s with the full relative velocity and
-    99.4 % with the normal part in the bed rows (a frictionless bed keeps all
+    99.8 % with the normal part in the bed rows (a frictionless bed keeps all
     of it; the laminar Stokes layer takes 0.2 %). Taking the tangential part
     out in the fluid rows instead changed nothing (32 %).
 
@@ -79,8 +79,9 @@ def impermeable_part(v_ij, rows, normal) -> jnp.ndarray:
     still-water tank (dp = 0.01 m, h = 1.2 dp) the same change let the
     staggered column of the hexagonal lattice next to the wall drift along
     it (largest speed 0.0003 -> 0.087 m/s at 1 s), while with the bed rows
-    alone it stayed at 0.0005 m/s at 0.6 s. At a bed the tangential direction
-    is horizontal and the still water's pressure does not vary along it.
+    alone every still-water check is as before (0.0003 m/s). At a bed the
+    tangential direction is horizontal and the still water's pressure does
+    not vary along it.
     """
     n = normal[:, None, :]
     return jnp.where(rows[:, None, None], jnp.sum(v_ij * n, axis=-1, keepdims=True) * n, v_ij)
@@ -462,11 +463,15 @@ def cut_support_correction(pairs: Pairs, coeff, gradient) -> jnp.ndarray:
     Dirichlet row, and the pressure below it settled where the velocity
     divergence of the rising row balanced the Laplacian's error.
 
-    Known cost, not fixed yet: breaking waves on the 1:20 slope run up a
-    third lower with it (dp = 0.01 m, R/h0 0.271 / 0.348 at H/h0 = 0.188 /
-    0.28 against 0.374 / 0.514 without), mostly from its wall rows under the
-    swash (at dp = 0.02 m, H/h0 = 0.28: 0.462 without, 0.277 in every row,
-    0.416 in fluid rows only); see the README's known limitations.
+    Under the swash of a breaking wave it is what makes the wall pressure
+    hydrostatic: without it in the wall rows the 2 - 4 cm of swash on the
+    1:20 slope (dp = 0.02 m, H/h0 = 0.28) floated on 0.4 - 7.3 kPa. With it
+    the swash sits on the bed, and the breaking waves on that slope ran up a
+    third lower (dp = 0.01 m, R/h0 0.271 / 0.348 at H/h0 = 0.188 / 0.28
+    against 0.374 / 0.514 without) until the bed rows of the divergence
+    (:func:`impermeable_part`) took away the bed's friction (dp = 0.02 m,
+    H/h0 = 0.28: 0.291 -> 0.397; 0.462 without the correction); see the
+    README's known limitations.
     """
     moment = jnp.sum(coeff[..., None] * pairs.dx, axis=1)
     return jnp.sum(moment * gradient, axis=-1)

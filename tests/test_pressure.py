@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import isph_jax  # noqa: F401
+import isph_jax
 from isph_jax.kernels import SUPPORT
 from isph_jax.neighbours import allocate, update
 from isph_jax.pairs import gather, pair_geometry
@@ -230,3 +230,39 @@ def test_uniform_pressure_exerts_no_shear_on_a_plane_wall_sliding_past():
     assert np.abs(old[:, 0]).max() > 1e-3 * scale  # the ripple the plane form removes is there
     assert np.abs(new[:, 0]).max() < 1e-9 * scale
     assert np.mean(new[:, 1]) == pytest.approx(np.mean(old[:, 1]), abs=1e-9 * scale)
+
+
+def test_bed_rows_see_water_sliding_over_them_as_no_compression():
+    # Still-water tank (flat bed, vertical side walls). Beds are the wall particles whose normal is
+    # within 45 degrees of -g: the bed row, not the side walls. A uniform flow along the bed does
+    # not compress the bed rows (divergence zero), while a flow into the bed keeps its full
+    # divergence there; the side walls' rows are untouched.
+    from isph_jax.pressure import bed_rows
+    from isph_jax.simulate import prepare
+
+    sim = prepare(isph_jax.load_scene("still-water", dp=0.01, tank_length=0.2))
+    p, state = sim.particles, sim.state
+    pos = state.position
+    idx, _, _ = update(pos, sim.config.neighbours)
+    pairs = pair_geometry(pos, idx, sim.params.h, None)
+    rho = jnp.full(len(pos), 1000.0)
+    beds = bed_rows(p.wall, p.wall_normal, sim.params.gravity)
+    normal = np.asarray(p.wall_normal)
+    wall = np.asarray(p.wall)
+    assert np.all(np.asarray(beds)[wall & (normal[:, 1] > 0.99)])  # every particle of the bed row
+    assert not np.any(np.asarray(beds)[wall & (np.abs(normal[:, 0]) > 0.99)])  # no side-wall particle
+    mass, fluid = sim.params.mass, np.asarray(p.fluid)
+    b = np.asarray(beds)
+    # the flat part of the bed with water in the support (the corner particle's normal is tilted)
+    flat = b & (normal[:, 1] > 0.99) & np.asarray(jnp.any(gather(p.fluid, idx) & (pairs.w > 0), axis=1))
+    assert flat.sum() > 10
+    for flow in ((1.0, 0.0), (0.0, -1.0)):
+        u = jnp.asarray(np.where(fluid[:, None], flow, 0.0))
+        full = np.asarray(velocity_divergence(pairs, u, rho, mass))
+        slip = np.asarray(velocity_divergence(pairs, u, rho, mass, beds, p.wall_normal))
+        if flow[1] == 0.0:  # along the bed
+            np.testing.assert_allclose(slip[flat], 0.0, atol=1e-9)
+        else:  # into the bed: compresses its rows, as before
+            assert np.all(full[flat] < 0)
+            np.testing.assert_allclose(slip[flat], full[flat], rtol=1e-12)
+        np.testing.assert_array_equal(slip[~b], full[~b])
