@@ -66,10 +66,11 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "regression, not yet fixed: -35.4 % (R/h0 0.271 against 0.419, 2026-12-21, `isph-jax run mild-solid "
-                "--set wave.height_ratio=0.188 --set t_end=10`, 4,176 s on one core) since the cut-support "
-                "correction of the PPE, -10.7 % (0.374) the day before; most of it comes from the correction in "
-                "the wall rows (see the H/h0 = 0.28 case)"
+                "-35.4 % (R/h0 0.271 against 0.419, 2026-12-21, `isph-jax run mild-solid "
+                "--set wave.height_ratio=0.188 --set t_end=10`, 4,176 s on one core) with the cut-support "
+                "correction of the PPE and before the bed rows of its divergence, -10.7 % (0.374) the day before; "
+                "with the bed rows at dp = 0.02 m R/h0 0.426 (+1.7 %; 0.242 before them), so this marker may no "
+                "longer hold at dp = 0.01 m: not rerun there yet (see the H/h0 = 0.28 case)"
             ),
         ),
     ),
@@ -85,12 +86,11 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "regression, not yet fixed: -34.3 % (R/h0 0.348 against 0.529, 2026-12-21, 4,163 s on one core) "
-                "since the cut-support correction of the PPE, -2.8 % (0.514) the day before. Side by side at "
-                "dp = 0.02 m (R/h0 0.462 without the correction, as on the build before): 0.277 with it in every "
-                "row, 0.288 with the hydrostatic gradient in place of the previous pressure's, 0.416 in fluid rows "
-                "only, 0.379 in fluid rows that see no boundary particle; fluid rows only loosens the still-water "
-                "checks (largest speed at h = 1.714 dp 0.0024 -> 0.0080 m/s, 0.0086 allowed)"
+                "-34.3 % (R/h0 0.348 against 0.529, 2026-12-21, 4,163 s on one core) with the cut-support "
+                "correction of the PPE, -2.8 % (0.514) the day before: the correction let the swash sit on the "
+                "bed, whose wall rows braked sliding water. With the bed rows of the divergence (2026-12-22) at "
+                "dp = 0.02 m: R/h0 0.397 (-24.9 %; 0.291 before them, 0.462 without the correction); not rerun "
+                "at dp = 0.01 m"
             ),
         ),
     ),
