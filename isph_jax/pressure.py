@@ -69,10 +69,10 @@ def impermeable_part(v_ij, rows, normal) -> jnp.ndarray:
     that changed sign as each water particle passed over a wall particle; the
     wall pressure answering it (held at P >= 0 beside the free surface) braked
     the water sliding over the bed. Measured on a sheet of water 2.6 spacings
-    thick sliding at 2.5 m/s over a flat bed (dp = 0.01 m, SPS off): it kept
-    33 % of its momentum after 0.6 s with the full relative velocity and
-    99.8 % with the normal part in the bed rows (a frictionless bed keeps all
-    of it; the laminar Stokes layer takes 0.2 %). Taking the tangential part
+    thick sliding at 2.5 m/s over a flat bed (dp = 0.01 m, SPS off, nu =
+    1e-6 m^2/s): it kept 33 % of its momentum after 0.6 s with the full
+    relative velocity and 99.8 % with the normal part in the bed rows (a
+    frictionless bed keeps all of it). Taking the tangential part
     out in the fluid rows instead changed nothing (32 %).
 
     Only the rows of beds (:func:`bed_rows`): at the vertical walls of the

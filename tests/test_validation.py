@@ -230,13 +230,12 @@ def test_dam_break_runs_and_front_advances(dam_break):
 
 def test_sheet_slides_over_a_flat_bed_without_losing_momentum(monkeypatch, validation):
     # A sheet of water 0.6 m long and 2.6 spacings thick (dp = 0.01 m, 156 particles) sliding at
-    # U = 2.5 m/s over the flat bed of a 3 m tank, SPS off. U > 2 sqrt(g h) = 1.0 m/s, so the sheet
-    # leaves the tank's left wall at once and, until its front reaches the right wall (after
-    # 0.7 s), nothing but the bed touches it: its horizontal momentum is conserved up to the
-    # laminar Stokes layer, 2 rho U sqrt(nu t / pi) per unit width = 0.2 % of it at 0.6 s. The
-    # tolerance, 1 %, is five times that: this is the numerical friction of a particle bed
-    # (thin water on a beach, the swash of a runup), which kept 33 % of the momentum when the
-    # wall rows counted the water sliding over them as compression.
+    # U = 2.5 m/s over the flat bed of a 3 m tank, inviscid (nu = 0, SPS off). U > 2 sqrt(g h) =
+    # 1.0 m/s, so the sheet leaves the tank's left wall at once and, until its front reaches the
+    # right wall (after 0.7 s), nothing but the frictionless bed touches it: its horizontal
+    # momentum is conserved exactly. The tolerance, 1 %, bounds the numerical friction of a
+    # particle bed (thin water on a beach, the swash of a runup), which took 67 % of the momentum
+    # when the wall rows counted the water sliding over them as compression.
     U, dp = 2.5, 0.01
     build = simulate.build_layout
 
@@ -256,6 +255,7 @@ def test_sheet_slides_over_a_flat_bed_without_losing_momentum(monkeypatch, valid
         column_height=0.026,
         tank_length=3.0,
         tank_height=0.2,
+        viscosity=0.0,
         turbulence=False,
     )
     result = isph.run(scene)
@@ -268,7 +268,7 @@ def test_sheet_slides_over_a_flat_bed_without_losing_momentum(monkeypatch, valid
         "core-sheet-momentum",
         "sheet sliding over a flat bed at 2.5 m/s, t = 0.6 s",
         "",
-        "horizontal momentum conserved (Stokes layer 0.2 %)",
+        "horizontal momentum conserved (inviscid, frictionless bed)",
         f"momentum kept {kept:.2%}",
         abs(1 - kept) < 0.01,
         "1 %",
