@@ -87,29 +87,49 @@ def impermeable_part(v_ij, rows, normal) -> jnp.ndarray:
     return jnp.where(rows[:, None, None], jnp.sum(v_ij * n, axis=-1, keepdims=True) * n, v_ij)
 
 
-def velocity_divergence(pairs: Pairs, velocity, density, mass, slip_rows=None, normal=None) -> jnp.ndarray:
+def solid_pairs_removed(v_ij, pairs: Pairs, solid) -> jnp.ndarray:
+    """``v_ij`` ``[n, c, 2]`` with the pairs of two ``solid`` ``[n]`` bool particles set to zero.
+
+    No water lies between two boundary particles, so their relative motion
+    compresses nothing. Within one rigid body it is zero anyway; between the
+    paddle and the bed it slides, and counted in the rows of the bed particles
+    under the paddle it lowered their pressure as the paddle passed over them.
+    """
+    both = solid[:, None] & gather(solid, pairs.idx)
+    return jnp.where(both[..., None], 0.0, v_ij)
+
+
+def velocity_divergence(pairs: Pairs, velocity, density, mass, slip_rows=None, normal=None, solid=None) -> jnp.ndarray:
     """``(div u)_i = -(1/rho_i) sum_j m_j u_ij . grad_i W_ij`` ``[n]`` [1/s].
 
     With ``slip_rows`` ``[n]`` bool and ``normal`` ``[n, 2]``, only the part of
-    ``u_ij`` along ``normal_i`` counts in those rows (:func:`impermeable_part`).
+    ``u_ij`` along ``normal_i`` counts in those rows (:func:`impermeable_part`);
+    with ``solid`` ``[n]`` bool, pairs of two solid particles count nothing
+    (:func:`solid_pairs_removed`).
     """
     u_ij = velocity[:, None, :] - gather(velocity, pairs.idx)
+    if solid is not None:
+        u_ij = solid_pairs_removed(u_ij, pairs, solid)
     if slip_rows is not None:
         u_ij = impermeable_part(u_ij, slip_rows, normal)
     return -mass / density * jnp.sum(jnp.sum(u_ij * pairs.grad_w, axis=-1), axis=1)
 
 
-def pore_water_divergence(pairs: Pairs, velocity, volume, porosity, slip_rows=None, normal=None) -> jnp.ndarray:
+def pore_water_divergence(
+    pairs: Pairs, velocity, volume, porosity, slip_rows=None, normal=None, solid=None
+) -> jnp.ndarray:
     """``div(Nw u)_i / Nw_i = -(1/Nw_i) sum_j V_j (Nw_i u_i - Nw_j u_j) . grad_i W_ij`` ``[n]`` [1/s].
 
     The incompressibility of the pore water with intrinsic velocities u: the Darcy
     flux ``Nw u`` is what is divergence-free, so water crossing the medium's
     surface speeds up by 1/Nw instead of being held at the clear-water speed.
     Where Nw is uniform it is ``-sum_j V_j u_ij . grad_i W_ij``. ``slip_rows``
-    and ``normal`` as in :func:`velocity_divergence`.
+    ``normal`` and ``solid`` as in :func:`velocity_divergence`.
     """
     flux = porosity[:, None] * velocity
     f_ij = flux[:, None, :] - gather(flux, pairs.idx)
+    if solid is not None:
+        f_ij = solid_pairs_removed(f_ij, pairs, solid)
     if slip_rows is not None:
         f_ij = impermeable_part(f_ij, slip_rows, normal)
     return -jnp.sum(gather(volume, pairs.idx) * jnp.sum(f_ij * pairs.grad_w, axis=-1), axis=1) / porosity

@@ -237,6 +237,9 @@ def prepare(scene: Scene) -> Simulation:
         wall_planes=jnp.asarray(layout.planes, dtype),
         paddle=jnp.asarray(np.zeros(len(layout.kind), bool) if layout.paddle is None else layout.paddle),
         rest_position=jnp.asarray(layout.position, dtype),
+        paddle_cover=jnp.asarray(
+            np.full(len(layout.kind), np.inf) if layout.paddle_cover is None else layout.paddle_cover, dtype
+        ),
         medium=medium,
     )
     state = State(

@@ -39,7 +39,10 @@ class Particles(NamedTuple):
     see :func:`~isph_jax.pressure.off_plane_part`; paddle ``[n]`` bool: boundary particles of the piston
     wavemaker, which move rigidly in x; rest_position ``[n, 2]`` [m]: their
     position with the paddle at X = 0 (the initial position of every particle);
-    medium: the porous medium's fill grid and lattice tables
+    paddle_cover ``[n]`` [m]: the paddle travel at which the paddle's face
+    passes over a fixed particle under the bed, after which that particle also
+    lies behind the paddle (inf for the others; see
+    :func:`~isph_jax.step.paddle_planes`); medium: the porous medium's fill grid and lattice tables
     (:class:`~isph_jax.physics.porosity.Medium`), or None for a scene without one.
     """
 
@@ -50,6 +53,7 @@ class Particles(NamedTuple):
     wall_planes: jnp.ndarray
     paddle: jnp.ndarray
     rest_position: jnp.ndarray
+    paddle_cover: jnp.ndarray
     medium: Any = None
 
     @property

@@ -118,6 +118,13 @@ class PressureSystem(NamedTuple):
     truncated: jnp.ndarray
 
 
+def paddle_travel(config: StepConfig, t, params: Params):
+    """The paddle's displacement X(t) [m] from its rest position."""
+    g = -params.gravity[1]
+    t = jnp.asarray(t, params.wave_height.dtype)
+    return wavemaker.paddle_position(t, params.wave_height, params.still_depth, g, config.paddle)
+
+
 def paddle_motion(config: StepConfig, t, particles: Particles, params: Params):
     """Positions ``[n, 2]``, velocities ``[n, 2]`` and accelerations ``[n, 2]`` of the paddle particles at ``t``.
 
@@ -132,6 +139,24 @@ def paddle_motion(config: StepConfig, t, particles: Particles, params: Params):
     v = wavemaker.paddle_velocity(t, H, h0, g, config.paddle)
     a = wavemaker.paddle_acceleration(t, H, h0, g, config.paddle)
     return particles.rest_position + jnp.where(on, x * ex, 0.0), jnp.where(on, v * ex, 0.0), jnp.where(on, a * ex, 0.0)
+
+
+def paddle_planes(planes, cover, x) -> jnp.ndarray:
+    """The boundary particles' wall planes ``[n, 2, 2]`` with the paddle's face advanced by ``x`` [m].
+
+    A fixed particle under the bed that the advancing face has passed
+    (``cover < x``, see :attr:`~isph_jax.state.Particles.paddle_cover`) lies in
+    the block behind the corner between the paddle and the bed, behind both
+    walls, and takes the paddle's normal +x as its second plane, as the block
+    behind a tank's corner has both (see :func:`~isph_jax.pressure.off_plane_part`).
+    With the bed's plane alone the water in the moving corner felt the
+    paddle's quarter plane (above the bed) as if its kernel-gradient sum were
+    normal to the face, which it is not: a force along the face proportional
+    to the pressure.
+    """
+    face = jnp.zeros_like(planes).at[:, 1, 0].set(1.0)
+    covered = (cover < x)[:, None, None]
+    return jnp.where(covered, planes.at[:, 1].set(0.0) + face, planes)
 
 
 def predictor(config: StepConfig, r, u, idx, local: Local, particles: Particles, params: Params, t, dt):
@@ -202,7 +227,9 @@ def pressure_system(
     In the wall rows of beds and beach faces (:func:`~isph_jax.pressure.bed_rows`)
     the divergence counts only the wall-normal part of the relative velocity
     (:func:`~isph_jax.pressure.impermeable_part`): water sliding over a bed
-    does not compress it.
+    does not compress it. With a paddle, pairs of two boundary particles count
+    nothing (:func:`~isph_jax.pressure.solid_pairs_removed`): the paddle
+    sliding over the bed compresses no water.
 
     In the rows whose support the free surface cuts (``truncated``) the source
     carries the Laplacian's error for the local linear part of the pressure,
@@ -216,11 +243,13 @@ def pressure_system(
     rho = local.density
     pairs = pair_geometry(r_star, idx, h, config.neighbours.periodic_length)
     beds = bed_rows(particles.wall, particles.wall_normal, params.gravity)
+    # Only the paddle moves against another boundary body (the bed).
+    solid = None if config.paddle is None else particles.wall | dummy
     if config.porous is None:
         rho_star = summation_density(pairs, mass, local.lattice_sum)
         ratio = surface_density_ratio(pairs, params.dp, local.lattice_sum)
         volume = mass / rho
-        div = velocity_divergence(pairs, u_star, rho, mass, beds, particles.wall_normal)
+        div = velocity_divergence(pairs, u_star, rho, mass, beds, particles.wall_normal, solid)
     else:
         # Every neighbour weighted by its apparent volume (see porous_surface_ratio):
         # the compression measure rho*/rho0 is the volume fraction the support holds. The
@@ -231,7 +260,7 @@ def pressure_system(
         ratio = porous_free_surface_ratio(
             fill, pairs, volume, h, params.porosity, local.porosity, params.surface_lattice_sum
         )
-        div = pore_water_divergence(pairs, u_star, volume, local.porosity, beds, particles.wall_normal)
+        div = pore_water_divergence(pairs, u_star, volume, local.porosity, beds, particles.wall_normal, solid)
     div = div / local.gradient_factor
     # Wall particles are unknowns while water stands above them (dry_walls). A dry wall
     # continues a fluid row's own pressure hydrostatically, like a dummy; in a wall row it
@@ -372,7 +401,14 @@ def make_step(config: StepConfig):
         system = pressure_system(config, r_star, u_star, idx, local, particles, params, dt, body_accel, state.pressure)
         p, residual = pressure_solve(config, system, state.pressure, r_star, particles, params, body_accel)
         porous = config.porous is not None
-        u_new, r_new, dt_next = corrector(system, p, r, u, u_star, r_star, acc, local, particles, params, dt, porous)
+        at_r_star = particles
+        if config.paddle is not None:
+            # The corrector works at r*, the paddle where it is at t + dt.
+            travel = paddle_travel(config, state.time + dt, params)
+            at_r_star = particles._replace(
+                wall_planes=paddle_planes(particles.wall_planes, particles.paddle_cover, travel)
+            )
+        u_new, r_new, dt_next = corrector(system, p, r, u, u_star, r_star, acc, local, at_r_star, params, dt, porous)
         finite = jnp.all(jnp.isfinite(u_new)) & jnp.all(jnp.isfinite(p)) & jnp.isfinite(residual)
         flags = (
             jnp.where(overflow, int(Flag.NEIGHBOUR_OVERFLOW), 0)

@@ -177,7 +177,9 @@ def _slab_on_the_slope(layout, dp):
         kind=layout.kind[idx],
         mirror=new[layout.mirror[idx]],
         surface=layout.surface[idx],
+        planes=layout.planes[idx],
         paddle=layout.paddle[idx],
+        paddle_cover=layout.paddle_cover[idx],
         relax=None,
         lid=None,
     )
@@ -245,18 +247,9 @@ def test_paddle_body_and_profile_start():
     assert u[:, 0].max() == pytest.approx(float(wavemaker.celerity(H, h0, 9.81)) * H / (h0 + H), rel=0.02)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason=(
-        "regression of the bed rows of the PPE (2026-12-22), not fixed yet: at t = 2 s (dp = 0.02 m, dt_max = 2e-3) "
-        "a fluid particle is at x = 0.1428 m, 3.4 mm (0.17 dp) behind the paddle face at 0.1462 m (still in front "
-        "of the paddle's wall particles); the paddle's own motion is exact"
-    ),
-)
 def test_paddle_particles_follow_the_paddle_motion():
     """After a chunk of steps the paddle particles sit at rest position + X(t) and move at dX/dt."""
-    scene = load_scene("steep-solid", dp=0.02, t_end=2.0, dt_max=2e-3)
+    scene = load_scene("steep-solid", dp=0.02, t_end=2.0)
     sim = prepare(scene)
     advance = make_advance(sim.config)
     state, stats = advance(sim.state, sim.particles, sim.params, 2.0, 4000)
@@ -275,3 +268,56 @@ def test_paddle_particles_follow_the_paddle_motion():
     fluid = np.asarray(sim.particles.kind) == Kind.FLUID
     assert np.asarray(state.position)[fluid, 0].min() > x
     jax.clear_caches()
+
+
+def test_the_paddle_corner_moved_along_the_bed_is_the_tank_corner_moved():
+    """With the paddle advanced by three lattice spacings, and the water with it, every fluid
+    particle near the corner feels the same pressure force as at the rest position.
+
+    Uniform pressure and no hydrostatic offsets, so the force is the geometry of the boundary
+    and its wall planes alone; the lattices of the bed and of its dummies repeat with the
+    spacing, so the moved corner is the rest corner translated, up to the planes of the fixed
+    particles the face has passed (step.paddle_planes), which then lie behind both walls like
+    the block behind the corner at rest. Without them (measured) the same particles felt forces
+    up to 0.46 P / (rho dp) different, 45 m/s^2 at the bed's 2 kPa; the check below only asks
+    for 1 % of that scale, to show the planes are what makes the difference.
+    """
+    from isph_jax.neighbours import update
+    from isph_jax.pairs import gather, pair_geometry
+    from isph_jax.pressure import pressure_acceleration
+    from isph_jax.step import paddle_planes
+
+    dp = 0.02
+    sim = prepare(load_scene("steep-solid", dp=dp))
+    p, lay = sim.particles, sim.layout
+    x, z = lay.position.T
+    flat = (lay.kind == Kind.WALL) & (x > 0.0) & (x < 1.0)
+    top_row = flat & (np.abs(z - z[flat].max()) < 1e-9)  # the bed's wall row
+    ax = float(np.median(np.diff(np.sort(x[top_row]))))
+    travel = 3.0 * ax
+    moving = np.asarray(p.fluid) | lay.paddle
+    rest = lay.position
+    moved = np.where(moving[:, None], rest + np.array([travel, 0.0]), rest)
+    fluid = np.asarray(p.fluid)
+    near = fluid & (rest[:, 0] < 0.1) & (rest[:, 1] < 0.1)
+    pressure = jnp.full(len(rest), 1000.0)
+    rho = jnp.full(len(rest), 1000.0)
+
+    def force(pos, planes):
+        pos = jnp.asarray(pos)
+        idx, _, _ = update(pos, sim.config.neighbours)
+        pairs = pair_geometry(pos, idx, sim.params.h, None)
+        extended = gather(p.dummy, idx)
+        planes_j = gather(planes, idx)
+        boundary = gather(p.wall | p.dummy, idx)
+        zero = jnp.zeros(idx.shape)
+        return np.asarray(
+            pressure_acceleration(pairs, pressure, rho, sim.params.mass, extended, zero, planes_j, boundary)
+        )
+
+    at_rest = force(rest, p.wall_planes)
+    advanced = force(moved, paddle_planes(p.wall_planes, p.paddle_cover, travel))
+    scale = 1000.0 / (1000.0 * dp)  # P / (rho dp)
+    np.testing.assert_allclose(advanced[near], at_rest[near], atol=1e-9 * scale)
+    bed_planes_only = force(moved, p.wall_planes)
+    assert np.abs(bed_planes_only[near] - at_rest[near]).max() > 0.01 * scale

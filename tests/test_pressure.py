@@ -266,3 +266,29 @@ def test_bed_rows_see_water_sliding_over_them_as_no_compression():
             assert np.all(full[flat] < 0)
             np.testing.assert_allclose(slip[flat], full[flat], rtol=1e-12)
         np.testing.assert_array_equal(slip[~b], full[~b])
+
+
+def test_a_paddle_sliding_over_the_bed_compresses_no_solid_row():
+    # The steep flume's paddle moving at 1 m/s over the fixed bed, the water at rest: pairs of
+    # two boundary particles carry no divergence (no water lies between them), so the rows of
+    # the fixed particles (bed, corner) see nothing, all their fluid neighbours being at rest,
+    # while a fluid row beside the paddle still sees the paddle coming (compression).
+    from isph_jax.simulate import prepare
+
+    sim = prepare(isph_jax.load_scene("steep-solid", dp=0.02))
+    p, pos = sim.particles, sim.state.position
+    idx, _, _ = update(pos, sim.config.neighbours)
+    pairs = pair_geometry(pos, idx, sim.params.h, None)
+    rho = jnp.full(len(pos), 1000.0)
+    paddle = np.asarray(p.paddle)
+    u = jnp.asarray(np.where(paddle[:, None], (1.0, 0.0), 0.0))
+    solid = p.wall | p.dummy
+    full = np.asarray(velocity_divergence(pairs, u, rho, sim.params.mass))
+    cut = np.asarray(velocity_divergence(pairs, u, rho, sim.params.mass, solid=solid))
+    sees_paddle = np.asarray(jnp.any(gather(p.paddle, idx) & (pairs.w > 0), axis=1))
+    fixed_solid = np.asarray(solid) & ~paddle & sees_paddle
+    assert fixed_solid.sum() > 5 and np.abs(full[fixed_solid]).max() > 1.0  # what it was
+    np.testing.assert_allclose(cut[np.asarray(solid) & ~paddle], 0.0, atol=1e-12)
+    fluid = np.asarray(p.fluid) & sees_paddle
+    assert fluid.sum() > 5 and np.all(cut[fluid] < 0)
+    np.testing.assert_array_equal(cut[fluid], full[fluid])

@@ -68,6 +68,11 @@ class Layout:
     bounds ``((xmin, xmax), (zmin, zmax))`` of the domain; periodic_length in x
     or None; built: the scene lengths as realised on the lattice; paddle
     ``[n]`` bool or None: the boundary particles of the piston wavemaker;
+    paddle_cover ``[n]`` or None: for each fixed boundary particle under the
+    flat bed in front of the paddle's rest position, the paddle travel X [m]
+    at which the paddle's face passes over it (inf for every other particle):
+    from then on it lies in the block behind the corner between the paddle
+    and the bed, behind both walls (see :func:`wall_planes`);
     beach: the plane beach on which runup is measured, or None; still_depth:
     the still-water depth of a flume [m], or None; porous: the porous medium
     (its outline and porous particles), or None.
@@ -85,6 +90,7 @@ class Layout:
     built: dict | None = None
     """The geometry as built (lengths snapped to the lattice), e.g. ``{"water_depth": 0.2047}``."""
     paddle: np.ndarray | None = None
+    paddle_cover: np.ndarray | None = None
     beach: Beach | None = None
     still_depth: float | None = None
     porous: PorousRegion | None = None
@@ -96,6 +102,14 @@ class Layout:
     """``(points [m, 2], pressure [m])``: the particle arrangement continued above the
     water's surface, with the hydrostatic pressure continued (negative), so that the
     relaxation sees full supports up to the surface; not particles of the run."""
+
+    def __post_init__(self):
+        n = len(self.kind)
+        per_particle = ("position", "velocity", "pressure", "mirror", "surface", "planes", "paddle", "paddle_cover")
+        for name in per_particle:
+            value = getattr(self, name)
+            if value is not None and len(value) != n:
+                raise ValueError(f"Layout.{name} has {len(value)} rows for {n} particles")
 
     def with_fluid(self, points: np.ndarray, pressure: np.ndarray) -> Layout:
         """This layout with fluid particles at rest added at ``points`` ``[m, 2]`` (pressures ``[m]``).
@@ -121,6 +135,7 @@ class Layout:
             surface=insert(self.surface, points),
             planes=insert(self.planes, np.zeros((m, 2, 2))),
             paddle=None if self.paddle is None else insert(self.paddle, np.zeros(m, bool)),
+            paddle_cover=None if self.paddle_cover is None else insert(self.paddle_cover, np.full(m, np.inf)),
             relax=None if self.relax is None else tuple(insert(mask, np.ones(m, bool)) for mask in self.relax),
         )
 
@@ -802,7 +817,12 @@ def build_flume(scene) -> Layout:
     layout = assemble(fluid, walls, layer, nearest, bounds, fluid_p, wall_p, body=body, planes=planes)
     velocity = np.zeros_like(layout.position)
     velocity[: len(fluid)] = u[keep]
-    paddle = None if body is None else np.concatenate([np.zeros(len(fluid), bool), body == 1])
+    paddle, cover = None, None
+    if body is not None:
+        paddle = np.concatenate([np.zeros(len(fluid), bool), body == 1])
+        # The fixed particles under the bed that the paddle's face passes as it advances.
+        under = (walls[:, 1] < 0.0) & (walls[:, 0] >= x_left)
+        cover = np.concatenate([np.full(len(fluid), np.inf), np.where(under, walls[:, 0] - x_left, np.inf)])
     built = {"still_depth": h0, "flume_start": x_left, "flume_length": end, "flume_height": top}
     if beach is not None:
         built |= {"flat_length": beach.toe_x, "slope_cot": beach.slope_cot}
@@ -827,6 +847,7 @@ def build_flume(scene) -> Layout:
         velocity=velocity,
         built=built,
         paddle=paddle,
+        paddle_cover=cover,
         beach=beach,
         still_depth=h0,
         porous=region,
