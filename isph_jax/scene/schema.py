@@ -203,7 +203,14 @@ COMMON_FIELDS: Mapping[str, tuple[Field, ...]] = MappingProxyType(
             Field("force_factor", "float", 0.25, "body-force time-step factor", bounds=UNIT_OPEN_CLOSED),
             Field("viscous_factor", "float", 0.125, "viscous time-step factor", bounds=UNIT_OPEN_CLOSED),
             Field("dt_init", "float", 1.0e-4, "initial time step", unit="s", bounds=POSITIVE),
-            Field("dt_max", "float", 2.5e-4, "largest time step", unit="s", bounds=POSITIVE),
+            Field(
+                "dt_max",
+                "float",
+                2.5e-4,
+                "largest time step (above 1e-3 s the still water's pressure can oscillate: README, Known limitations)",
+                unit="s",
+                bounds=POSITIVE,
+            ),
             Field("dt_min", "float", 1.0e-7, "smallest time step before the run fails", unit="s", bounds=POSITIVE),
             Field(
                 "ppe_tol", "float", 1.0e-6, "pressure Poisson CG relative tolerance", bounds=Range(0, 0.1, lo_open=True)
