@@ -14,7 +14,9 @@ gives 0.575 / 0.589 at dp = 0.01 / 0.005 m (-24.4 / -22.6 %), so most of what is
 is not resolution; the small wave (H/h0 = 0.1, two spacings high at dp = 0.01 m) gives 0.264 / 0.247
 (+12.6 / +5.1 %).
 These spacings were run on the build before the cut-support correction of the PPE (2026-12-21); on
-it, dp = 0.01 m gives R/h0 = 0.259 / 0.402 / 0.611 at H/h0 = 0.1 / 0.163 / 0.25 (+10.4 / -8.1 / -19.7 %).
+it, dp = 0.01 m gave R/h0 = 0.259 / 0.402 / 0.611 at H/h0 = 0.1 / 0.163 / 0.25 (+10.4 / -8.1 / -19.7 %), and
+with the bed rows of the PPE and the moving paddle corner (2026-12-22) 0.257 / 0.412 / 0.614 (+9.5 / -5.8 /
+-19.2 %).
 """
 
 from __future__ import annotations
@@ -25,14 +27,16 @@ import isph_jax as isph
 from isph_jax.runup import LAW_NAMES
 
 CASES = [
-    # +10.4 % (R/h0 0.259 against 0.235) on 2026-12-21 with the cut-support correction of the PPE; +12.6 % (0.264)
+    # +9.5 % (R/h0 0.257 against 0.235) on 2026-12-22 with the bed rows and the moving paddle corner;
+    # +10.4 % (0.259) on 2026-12-21 with the cut-support correction of the PPE; +12.6 % (0.264)
     # on 2026-12-20 with no suction next to the free surface; +6.6 % (0.250)
     # before, with even boundary rows through the toe and no wall-plane form beside it; +9.0 % (0.256) before,
     # with the wall-plane form of the pressure gradient everywhere (`benchmarks/runup_laws.py --cases steep:0.1`,
     # the same run); +25.0 % before that, when the wall lattice
     # held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
     ("steep-solid", 0.1, "li_raichlen"),
-    # -8.1 % (R/h0 0.402 against 0.438) on 2026-12-21 with the cut-support correction of the PPE; -9.9 % (0.394)
+    # -5.8 % (R/h0 0.412 against 0.438) on 2026-12-22 with the bed rows and the moving paddle corner;
+    # -8.1 % (0.402) on 2026-12-21 with the cut-support correction of the PPE; -9.9 % (0.394)
     # on 2026-12-20 with no suction next to the free surface; -10.1 % (0.393)
     # with the toe rows; -8.4 % (0.401) before; -0.7 % (0.435) before
     # the wall-plane form of the pressure gradient; -3.3 % before the spread test of the free surface.
@@ -45,8 +49,9 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "known: the runup grows less with H than the law; -19.7 % at dp = 0.01 m (R/h0 0.611 against "
-                "0.761, 2026-12-21, with the cut-support correction of the PPE; -24.4 %, 0.575, on 2026-12-20) and "
+                "known: the runup grows less with H than the law; -19.2 % at dp = 0.01 m (R/h0 0.614 against "
+                "0.761, 2026-12-22, with the bed rows and the moving paddle corner; -19.7 %, 0.611, on 2026-12-21 "
+                "with the cut-support correction of the PPE; -24.4 %, 0.575, on 2026-12-20) and "
                 "-22.6 % at the study's dp = 0.005 m on the build before (0.589; `isph-jax run steep-solid "
                 "--set wave.height_ratio=0.25 --set dp=0.005`, 19,223 fluid particles, 2,548 s): it barely "
                 "shrinks with dp; -23.7 % before the clamp of suction next to the free surface, -21.2 % with "
