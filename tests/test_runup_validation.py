@@ -74,7 +74,8 @@ CASES = [
                 "-35.4 % (R/h0 0.271 against 0.419, 2026-12-21, `isph-jax run mild-solid "
                 "--set wave.height_ratio=0.188 --set t_end=10`, 4,176 s on one core) with the cut-support "
                 "correction of the PPE and before the bed rows of its divergence, -10.7 % (0.374) the day before; "
-                "with the bed rows at dp = 0.02 m R/h0 0.426 (+1.7 %; 0.242 before them), so this marker may no "
+                "with the bed rows at dp = 0.02 m R/h0 0.426 (+1.7 %; 0.242 before them), 0.354 (-15.5 %) with the "
+                "moving paddle corner, so this marker may no "
                 "longer hold at dp = 0.01 m: not rerun there yet (see the H/h0 = 0.28 case)"
             ),
         ),
@@ -94,7 +95,8 @@ CASES = [
                 "-34.3 % (R/h0 0.348 against 0.529, 2026-12-21, 4,163 s on one core) with the cut-support "
                 "correction of the PPE, -2.8 % (0.514) the day before: the correction let the swash sit on the "
                 "bed, whose wall rows braked sliding water. With the bed rows of the divergence (2026-12-22) at "
-                "dp = 0.02 m: R/h0 0.397 (-24.9 %; 0.291 before them, 0.462 without the correction); not rerun "
+                "dp = 0.02 m: R/h0 0.397 (-24.9 %; 0.291 before them, 0.462 without the correction), 0.425 "
+                "(-19.7 %) with the moving paddle corner; not rerun "
                 "at dp = 0.01 m"
             ),
         ),
