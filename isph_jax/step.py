@@ -126,7 +126,8 @@ def paddle_travel(config: StepConfig, t, params: Params):
 
 
 def paddle_motion(config: StepConfig, t, particles: Particles, params: Params):
-    """Positions ``[n, 2]``, velocities ``[n, 2]`` and accelerations ``[n, 2]`` of the paddle particles at ``t``.
+    """Positions ``[n, 2]``, velocities ``[n, 2]`` and accelerations ``[n, 2]`` of the paddle particles at ``t``,
+    and the paddle's travel X(t) [m].
 
     Zero velocity and acceleration (and the rest position) for every other particle.
     """
@@ -135,10 +136,11 @@ def paddle_motion(config: StepConfig, t, particles: Particles, params: Params):
     t = jnp.asarray(t, H.dtype)
     ex = jnp.array([1.0, 0.0], H.dtype)
     on = particles.paddle[:, None]
-    x = wavemaker.paddle_position(t, H, h0, g, config.paddle)
+    x = paddle_travel(config, t, params)
     v = wavemaker.paddle_velocity(t, H, h0, g, config.paddle)
     a = wavemaker.paddle_acceleration(t, H, h0, g, config.paddle)
-    return particles.rest_position + jnp.where(on, x * ex, 0.0), jnp.where(on, v * ex, 0.0), jnp.where(on, a * ex, 0.0)
+    r = particles.rest_position + jnp.where(on, x * ex, 0.0)
+    return r, jnp.where(on, v * ex, 0.0), jnp.where(on, a * ex, 0.0), x
 
 
 def paddle_planes(planes, cover, x) -> jnp.ndarray:
@@ -154,9 +156,8 @@ def paddle_planes(planes, cover, x) -> jnp.ndarray:
     normal to the face, which it is not: a force along the face proportional
     to the pressure.
     """
-    face = jnp.zeros_like(planes).at[:, 1, 0].set(1.0)
-    covered = (cover < x)[:, None, None]
-    return jnp.where(covered, planes.at[:, 1].set(0.0) + face, planes)
+    face = jnp.array([1.0, 0.0], planes.dtype)
+    return planes.at[:, 1].set(jnp.where((cover < x)[:, None], face, planes[:, 1]))
 
 
 def predictor(config: StepConfig, r, u, idx, local: Local, particles: Particles, params: Params, t, dt):
@@ -165,9 +166,10 @@ def predictor(config: StepConfig, r, u, idx, local: Local, particles: Particles,
     Fixed walls stay; paddle particles move to their position and velocity at
     ``t + dt``, so that the wall velocity enters the divergence of the PPE at
     r* and the corrector (section 7). Returns ``(u_star, r_star, acc,
-    body_accel)`` with ``acc`` the predictor acceleration without the drag
-    (for the time step) and ``body_accel`` ``[n, 2]`` the acceleration of the
-    boundary particles at t + dt.
+    body_accel, planes)`` with ``acc`` the predictor acceleration without the drag
+    (for the time step), ``body_accel`` ``[n, 2]`` the acceleration of the
+    boundary particles at t + dt and ``planes`` their wall planes there
+    (:func:`paddle_planes`).
     """
     fluid, mass, h = particles.fluid, params.mass, params.h
     pairs = pair_geometry(r, idx, h, config.neighbours.periodic_length)
@@ -188,13 +190,14 @@ def predictor(config: StepConfig, r, u, idx, local: Local, particles: Particles,
         u_star = implicit_drag(u_star, dt, alpha, beta_q)
     u_star = jnp.where(fluid[:, None], u_star, u)
     r_star = jnp.where(fluid[:, None], r + dt * u_star, r)
-    body_accel = jnp.zeros_like(r)
+    body_accel, planes = jnp.zeros_like(r), particles.wall_planes
     if config.paddle is not None:
-        r_b, u_b, body_accel = paddle_motion(config, t + dt, particles, params)
+        r_b, u_b, body_accel, travel = paddle_motion(config, t + dt, particles, params)
         moving = particles.paddle[:, None]
         r_star = jnp.where(moving, r_b, r_star)
         u_star = jnp.where(moving, u_b, u_star)
-    return u_star, r_star, acc, body_accel
+        planes = paddle_planes(planes, particles.paddle_cover, travel)
+    return u_star, r_star, acc, body_accel, planes
 
 
 def pressure_system(
@@ -397,17 +400,12 @@ def make_step(config: StepConfig):
         periodic = None if spec.periodic_length is None else (spec.origin[0], spec.periodic_length)
         medium = particles.medium if config.porous is not None else None
         local = local_medium(medium, r, params, periodic, particles.fluid)
-        u_star, r_star, acc, body_accel = predictor(config, r, u, idx, local, particles, params, state.time, dt)
+        u_star, r_star, acc, body_accel, planes = predictor(config, r, u, idx, local, particles, params, state.time, dt)
         system = pressure_system(config, r_star, u_star, idx, local, particles, params, dt, body_accel, state.pressure)
         p, residual = pressure_solve(config, system, state.pressure, r_star, particles, params, body_accel)
         porous = config.porous is not None
-        at_r_star = particles
-        if config.paddle is not None:
-            # The corrector works at r*, the paddle where it is at t + dt.
-            travel = paddle_travel(config, state.time + dt, params)
-            at_r_star = particles._replace(
-                wall_planes=paddle_planes(particles.wall_planes, particles.paddle_cover, travel)
-            )
+        # The corrector works at r*, the paddle where it is at t + dt.
+        at_r_star = particles._replace(wall_planes=planes)
         u_new, r_new, dt_next = corrector(system, p, r, u, u_star, r_star, acc, local, at_r_star, params, dt, porous)
         finite = jnp.all(jnp.isfinite(u_new)) & jnp.all(jnp.isfinite(p)) & jnp.isfinite(residual)
         flags = (
