@@ -29,6 +29,7 @@ from .physics.porosity import Local, local_medium
 from .physics.resistance import ergun_coefficients, implicit_drag
 from .physics.turbulence import sps_divergence, sps_stress_over_density, velocity_gradient
 from .physics.viscosity import laminar_viscosity, no_slip_factor
+from .physics.walls import MIN_WALL_GAP, no_penetration, wall_gap
 from .pressure import (
     bed_rows,
     cut_support_correction,
@@ -352,6 +353,10 @@ def corrector(
 ):
     """Steps 6-7: ``u = u* - dt grad P / rho`` at r*, ``r = r + dt (u^n + u^{n+1}) / 2``, next dt.
 
+    A fluid particle closer than :data:`~isph_jax.physics.walls.MIN_WALL_GAP` dp
+    to a solid surface loses the part of ``u^{n+1}`` that moves it further in
+    (:func:`~isph_jax.physics.walls.no_penetration`).
+
     The symmetric gradient of section 4 for every fluid particle except those on
     the free surface, which take the renormalised gradient (see
     :func:`~isph_jax.pressure.renormalised_pressure_acceleration`). With a
@@ -385,6 +390,10 @@ def corrector(
     )
     a_p = jnp.where((system.surface & ok)[:, None], a_s, a_p)
     u_new = jnp.where(fluid[:, None], u_star + dt * a_p, u_star)
+    solid = particles.wall | particles.dummy
+    gap, normal, nearest = wall_gap(system.pairs, solid, particles.wall_normal, particles.wall_depth)
+    u_held = no_penetration(u_new, gather(u_star, nearest), gap, normal, MIN_WALL_GAP * params.dp)
+    u_new = jnp.where(fluid[:, None], u_held, u_new)
     r_new = jnp.where(fluid[:, None], r + 0.5 * dt * (u + u_new), r_star)
     dt_next = time_step(_max_norm(u_new, fluid), _max_norm(acc, fluid), params)
     return u_new, r_new, dt_next

@@ -129,7 +129,8 @@ def free_surface_mask(ratio, theta, moment, moment_threshold, candidates) -> jnp
 
 
 def unsupported(pairs: Pairs, surface, fluid) -> jnp.ndarray:
-    """Fluid particles none of whose neighbours holds them up ``[n]`` bool: every other neighbour is on the free surface.
+    """Fluid particles none of whose neighbours holds them up ``[n]`` bool: every other neighbour is on the
+    free surface, or none is fluid.
 
     A neighbour is another particle within the kernel's support (``W > 0``);
     ``surface`` ``[n]`` the particles flagged so far (fluid only); a boundary
@@ -142,9 +143,15 @@ def unsupported(pairs: Pairs, surface, fluid) -> jnp.ndarray:
     contracts and expands, and the drop blows up (observed on the 1:20 slope,
     H/h0 = 0.188, dp = 0.02 m: -10 kPa, then -70 kPa, then -1.3e9 Pa within
     35 steps at x = 5.95 m, 2 dp above the bed). Water with at least one
-    unflagged neighbour or a wall in reach is left as it is.
+    unflagged neighbour or a wall in reach is left as it is, unless it has no
+    fluid neighbour at all: a lone drop on a wall is free surface however
+    full of wall particles its support is (on the steep slope, H/h0 = 0.25,
+    dp = 0.01 m, such a drop pressed into the beach face's lattice read as
+    interior water at t = 3.76 s, solved to 279 kPa and was thrown out of the
+    domain at 19 m/s).
     """
     n = surface.shape[0]
     others = (pairs.w > 0) & (pairs.idx != jnp.arange(n)[:, None])
     holds = others & ~gather(surface, pairs.idx)
-    return fluid & ~jnp.any(holds, axis=1)
+    water = others & gather(fluid, pairs.idx)
+    return fluid & ~(jnp.any(holds, axis=1) & jnp.any(water, axis=1))

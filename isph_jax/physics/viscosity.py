@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..pairs import Pairs, gather
+from .walls import surface_distance
 
 
 def laminar_viscosity(pairs: Pairs, velocity, density, mass, nu, h, wall_factor=None) -> jnp.ndarray:
@@ -35,8 +36,7 @@ def no_slip_factor(pairs: Pairs, boundary, wall_normal, wall_depth, beta_max=1.5
     more behind it): ``u_ij = beta_ij (u_i - u_wall)``,
     ``beta_ij = min(beta_max, 1 + d_j / d_i)``. 1 for fluid neighbours.
     """
-    n_j = gather(wall_normal, pairs.idx)
     d_j = gather(wall_depth, pairs.idx)
-    d_i = jnp.sum(pairs.dx * n_j, axis=-1) - d_j  # (r_i - r_j) . n_j - d_j
+    d_i = surface_distance(pairs, wall_normal, wall_depth)
     beta = jnp.where(d_i > 0, jnp.minimum(beta_max, 1.0 + d_j / jnp.where(d_i > 0, d_i, 1.0)), beta_max)
     return jnp.where(gather(boundary, pairs.idx), beta, 1.0)
