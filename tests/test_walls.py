@@ -10,6 +10,7 @@ import isph_jax as isph
 from isph_jax import neighbours, simulate
 from isph_jax.pairs import pair_geometry
 from isph_jax.physics.walls import MIN_WALL_GAP, no_penetration, wall_gap
+from isph_jax.scene.build import lattice_spacing
 from isph_jax.simulate import prepare
 from isph_jax.state import Kind
 
@@ -30,7 +31,9 @@ def test_gap_in_a_tank_at_rest_is_the_height_above_the_bed_and_the_distance_from
     """Still-water tank at rest: the solid surfaces are the bed z = 0 and the side walls x = 0 and
     x = L (the wall particles sit dp/2 behind them). Away from the corners each fluid particle's gap is its
     distance from the nearest of those planes; within reach of a corner block the diagonal planes of
-    the block's particles make it smaller, never larger; no particle at rest is within MIN_WALL_GAP dp."""
+    the block's particles make it smaller, never larger. No particle at rest is within MIN_WALL_GAP dp:
+    the closest, 0.27 dp, are the rows of the hexagonal lattice that end a quarter of their spacing
+    (1.075 dp) short of a side wall."""
     sim = prepare(isph.load_scene("still-water"))
     dp, fluid = float(sim.params.dp), np.asarray(sim.particles.fluid)
     r = np.asarray(sim.state.position)
@@ -46,6 +49,7 @@ def test_gap_in_a_tank_at_rest_is_the_height_above_the_bed_and_the_distance_from
     np.testing.assert_allclose(g[plane], exact[plane], atol=1e-9)
     assert np.all(g[reach & corner] <= exact[reach & corner] + 1e-9)
     assert (exact[~reach] > 2 * float(sim.params.h) - dp).all()  # no wall in reach: far from them
+    assert g.min() == pytest.approx(0.25 * lattice_spacing(dp, "hexagonal")[0], rel=0.01)  # spacing fitted to the tank
     assert g.min() > MIN_WALL_GAP * dp
     bed = plane & (z < x) & (z < length - x)
     np.testing.assert_allclose(normal[fluid][bed], np.tile([0.0, 1.0], (bed.sum(), 1)), atol=1e-12)
@@ -65,9 +69,9 @@ def test_no_penetration_removes_only_the_approach_below_the_gap():
     np.testing.assert_allclose(pushed, [[0.3, 0.4]])
 
 
-def _drop_on_the_beach_face(monkeypatch, t_end):
-    """The steep slope at dp = 0.02 m with one fluid particle left, dp/2 in front of the beach face at
-    x = 2.83 m (1:2.08 from x = 2.07 m), at rest: a drop left behind by the backwash."""
+def _drop_on_the_beach_face(monkeypatch, t_end, gap):
+    """The steep slope at dp = 0.02 m with one fluid particle left, ``gap`` dp in front of the beach face
+    at x = 2.83 m (1:2.08 from x = 2.07 m), at rest: a drop left behind by the backwash."""
     scene = isph.load_scene("steep-solid", dp=0.02, t_end=t_end, output_interval=0.02)
     build = simulate.build_layout
     cot = scene.geometry.slope_cot
@@ -79,7 +83,7 @@ def _drop_on_the_beach_face(monkeypatch, t_end):
         fluid = layout.kind == Kind.FLUID
         pos = np.array(layout.position, copy=True)
         i = np.flatnonzero(fluid)[0]
-        pos[i] = np.array([2.83, (2.83 - toe) / cot]) + 0.5 * 0.02 * normal
+        pos[i] = np.array([2.83, (2.83 - toe) / cot]) + gap * 0.02 * normal
         keep = ~fluid
         keep[i] = True
         return keep_particles(dataclasses.replace(layout, position=pos, velocity=np.zeros_like(pos)), keep)
@@ -89,19 +93,19 @@ def _drop_on_the_beach_face(monkeypatch, t_end):
 
 
 def test_a_lone_drop_on_a_beach_face_slides_down_it_without_sinking_in(monkeypatch):
-    """With no water round it the drop is free surface (P = 0) and nothing in the PPE holds it out of
-    the wall: without the wall condition it sank from 0.5 dp to 0.15 dp in front of the face within
-    0.6 s while sliding down (dp = 0.02 m). With it, its gap never falls below MIN_WALL_GAP dp by more
-    than one step's approach (about dt |u| = 1e-3 s x 1 m/s = 0.05 dp), and it is flagged free surface
-    in every frame."""
-    scene = _drop_on_the_beach_face(monkeypatch, t_end=0.6)
+    """With no water round it the drop is free surface (P = 0) and little in the PPE holds it out of
+    the wall: without the wall condition it sinks steadily while sliding down (dp = 0.02 m), from 0.5 dp
+    to 0.15 dp in front of the face within 0.6 s, and from 0.2 dp in front to 0.76 dp behind it. Started 0.2 dp in
+    front, with the condition its gap never falls below MIN_WALL_GAP dp by more than one step's approach
+    (about dt |u_n| = 1e-3 s x 0.5 m/s = 0.025 dp), and it is flagged free surface in every frame."""
+    scene = _drop_on_the_beach_face(monkeypatch, t_end=0.6, gap=0.2)
     sim = prepare(scene)
     result = isph.run(scene)
     assert result.summary["status"] == "ok"
     fluid = np.asarray(sim.particles.fluid)
     dp = 0.02
     gaps = np.array([_gaps(sim, f.position)[0][fluid][0] for f in result.frames])
-    assert gaps.min() > (MIN_WALL_GAP - 0.05) * dp, gaps.min() / dp
+    assert gaps.min() > (MIN_WALL_GAP - 0.025) * dp, gaps.min() / dp
     assert all(f.free_surface[fluid][0] for f in result.frames[1:])
     start, end = result.frames[0].position[fluid][0], result.frames[-1].position[fluid][0]
     assert end[0] < start[0] - 0.1 and end[1] < start[1]  # it slid down the face, 0.1 m or more

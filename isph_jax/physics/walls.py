@@ -11,16 +11,22 @@ the nearest wall particle from 0.43 to 0.17 dp within 0.04 s, its support then
 so full of wall particles that it read as interior water, and its PPE row
 solved to 279 kPa and threw it out of the domain at 19 m/s. Placed at rest
 dp/2 in front of the same beach face (dp = 0.02 m), a lone drop slides down
-and sinks to 0.15 dp in front of it within 0.6 s (``tests/test_walls.py``).
+and sinks to 0.15 dp in front of it within 0.6 s; placed 0.2 dp in front, it
+is 0.76 dp behind the face 0.6 s later (``tests/test_walls.py``).
 
 :func:`wall_gap` measures each fluid particle's distance in front of the
 solid surface from its boundary neighbours, and :func:`no_penetration` takes
 away the part of its velocity, relative to the wall, that moves it further
-in once it is closer than :data:`MIN_WALL_GAP` dp. Water at rest stands dp/2
-in front of the surface (the wall particles sit dp/2 behind it), and the
-pressure keeps moving water there too, so the condition acts only where that
-balance is missing; it is the continuum's ``u . n = u_wall . n`` applied at
-a quarter spacing.
+in once it is closer than :data:`MIN_WALL_GAP` dp: the continuum's
+``u . n = u_wall . n``, applied a tenth of a spacing in front of the surface.
+Water at rest stands dp/2 in front of a bed (the wall particles sit dp/2
+behind it) and 0.27 dp in front of a vertical wall in every other row of the
+hexagonal lattice (those rows end a quarter of the row's spacing, 1.075 dp,
+short of the wall), so the condition does not act at rest, and leaves the
+play of the water against a wall to the pressure. Where the water does
+cross that line the pressure has failed to hold it: without the condition,
+water in the corner between the moving paddle and the bed came to 0.35 dp
+behind the paddle's face (steep slope, H/h0 = 0.25, dp = 0.01 m, 2.6 - 3.4 s).
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ import jax.numpy as jnp
 
 from ..pairs import Pairs, gather
 
-MIN_WALL_GAP = 0.25
+MIN_WALL_GAP = 0.1
 """Closest approach to the solid surface [dp] below which a fluid particle may not move further in."""
 
 
