@@ -27,7 +27,8 @@ import isph_jax as isph
 from isph_jax.runup import LAW_NAMES
 
 CASES = [
-    # +8.5 % (R/h0 0.254 against 0.235) on 2026-12-22 with the moment test of the free surface;
+    # +2.5 % (R/h0 0.240 against 0.235) on 2026-12-24 with the wall condition at 0.1 dp (+7.4 %, 0.252, at 0.25 dp);
+    # +8.5 % (0.254) on 2026-12-22, on another machine, with the moment test of the free surface;
     # +9.5 % (0.257) the same day with the spread test, the bed rows and the moving paddle corner;
     # +10.4 % (0.259) on 2026-12-21 with the cut-support correction of the PPE; +12.6 % (0.264)
     # on 2026-12-20 with no suction next to the free surface; +6.6 % (0.250)
@@ -36,7 +37,9 @@ CASES = [
     # the same run); +25.0 % before that, when the wall lattice
     # held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
     ("steep-solid", 0.1, "li_raichlen"),
-    # -1.8 % (R/h0 0.430 against 0.438) on 2026-12-22 with the moment test of the free surface;
+    # -8.6 % (R/h0 0.400 against 0.438) on 2026-12-24 with the wall condition at 0.1 dp (-5.5 %, 0.414, at 0.25 dp;
+    # -5.9 %, 0.412, without it on the same machine); -1.8 % (0.430) on 2026-12-22, on another machine, with the
+    # moment test of the free surface;
     # -5.8 % (0.412) the same day with the spread test, the bed rows and the moving paddle corner;
     # -8.1 % (0.402) on 2026-12-21 with the cut-support correction of the PPE; -9.9 % (0.394)
     # on 2026-12-20 with no suction next to the free surface; -10.1 % (0.393)
@@ -51,10 +54,10 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "known: with the moment test of the free surface (2026-12-22) the run at dp = 0.01 m stops at "
-                "3.89 s (a lone drop on the beach face sank into the wall lattice, was solved to 279 kPa and thrown out "
-                "at 19 m/s), so this test "
-                "fails rather than xfails; the runup grows less with H than the law: -19.2 % at dp = 0.01 m "
+                "known: the runup grows less with H than the law: -21.3 % at dp = 0.01 m (R/h0 0.599 against 0.761, "
+                "2026-12-24, with the wall condition; -23.1 %, 0.585, with it at 0.25 dp; -19.3 %, 0.614, without it on "
+                "the same machine; on another machine that build stopped at 3.89 s, a lone drop on the beach face sunk "
+                "into the wall lattice and solved to 279 kPa); -19.2 % "
                 "(R/h0 0.614 against 0.761, 2026-12-22, with the spread test, the bed rows and the moving paddle corner; -19.7 %, 0.611, on 2026-12-21 "
                 "with the cut-support correction of the PPE; -24.4 %, 0.575, on 2026-12-20) and "
                 "-22.6 % at the study's dp = 0.005 m on the build before (0.589; `isph-jax run steep-solid "

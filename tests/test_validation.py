@@ -334,8 +334,8 @@ def crest_time_and_height(t: np.ndarray, eta: np.ndarray) -> tuple[float, float]
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
-    reason="known: the wave reaches the 1.5 m gauge 5.1 % low (0.949 H; celerity +2.6 %, within 3 %; 2026-12-24, "
-    "with the wall condition; 0.941 H and +2.2 % on the same machine without it); the celerity was 3.7 % above "
+    reason="known: the wave reaches the 1.5 m gauge 5.5 % low (0.945 H; celerity +2.4 %, within 3 %; 2026-12-24, "
+    "with the wall condition; 0.949 H and +2.6 % with it at 0.25 dp, 0.941 H and +2.2 % on the same machine without it); the celerity was 3.7 % above "
     "sqrt(g (h0 + H)) (height 0.982 H; 2026-12-22, on another machine, with the moving "
     "corner of the paddle; +3.6 % and 0.990 H before it, +3.2 % and 0.978 H before the bed rows of the PPE, "
     "+5.2 % and 1.000 H before the cut-support correction, +4.2 % before the clamp of suction next to the free "
@@ -359,8 +359,8 @@ def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path, valid
     H, h0 = s["H"], s["h0"]
     t1, eta1 = crest_time_and_height(data[:, 0], data[:, 1])
     t2, _ = crest_time_and_height(data[:, 0], data[:, 2])
-    # Height within 5 % of the target at the first gauge (measured 0.949 H); celerity within 3 % of
-    # sqrt(g (h0 + H)) between the gauges (measured +2.6 %); the crest times are good to about 1 ms
+    # Height within 5 % of the target at the first gauge (measured 0.945 H); celerity within 3 % of
+    # sqrt(g (h0 + H)) between the gauges (measured +2.4 %); the crest times are good to about 1 ms
     # (a tenth of the sampling interval), 0.1 % of the 0.97 s between them.
     c = 1.5 / (t2 - t1)
     c_ref = np.sqrt(G * (h0 + H))
