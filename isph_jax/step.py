@@ -391,8 +391,9 @@ def corrector(
     a_p = jnp.where((system.surface & ok)[:, None], a_s, a_p)
     u_new = jnp.where(fluid[:, None], u_star + dt * a_p, u_star)
     solid = particles.wall | particles.dummy
-    gap, normal, nearest = wall_gap(system.pairs, solid, particles.wall_normal, particles.wall_depth)
-    u_held = no_penetration(u_new, gather(u_star, nearest), gap, normal, MIN_WALL_GAP * params.dp)
+    gap, nearest = wall_gap(system.pairs, solid, particles.wall_normal, particles.wall_depth)
+    normal, u_wall = gather(particles.wall_normal, nearest), gather(u_star, nearest)
+    u_held = no_penetration(u_new, u_wall, gap, normal, MIN_WALL_GAP * params.dp)
     u_new = jnp.where(fluid[:, None], u_held, u_new)
     r_new = jnp.where(fluid[:, None], r + 0.5 * dt * (u + u_new), r_star)
     dt_next = time_step(_max_norm(u_new, fluid), _max_norm(acc, fluid), params)

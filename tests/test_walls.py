@@ -8,13 +8,17 @@ import pytest
 
 import isph_jax as isph
 from isph_jax import neighbours, simulate
-from isph_jax.pairs import pair_geometry
+from isph_jax.pairs import gather, pair_geometry
+from isph_jax.physics.free_surface import unsupported
 from isph_jax.physics.walls import MIN_WALL_GAP, no_penetration, wall_gap
 from isph_jax.scene.build import lattice_spacing
 from isph_jax.simulate import prepare
 from isph_jax.state import Kind
 
 from .helpers import keep_particles
+
+DROP_DP = 0.02
+"""Spacing of the lone-drop scene [m]."""
 
 
 def _gaps(sim, position):
@@ -23,8 +27,8 @@ def _gaps(sim, position):
     assert not overflow
     pairs = pair_geometry(r, idx, sim.params.h, sim.config.neighbours.periodic_length)
     p = sim.particles
-    gap, normal, _ = wall_gap(pairs, ~p.fluid, p.wall_normal, p.wall_depth)
-    return np.asarray(gap), np.asarray(normal)
+    gap, nearest = wall_gap(pairs, p.wall | p.dummy, p.wall_normal, p.wall_depth)
+    return np.asarray(gap), np.asarray(gather(p.wall_normal, nearest))
 
 
 def test_gap_in_a_tank_at_rest_is_the_height_above_the_bed_and_the_distance_from_the_side_walls():
@@ -70,9 +74,9 @@ def test_no_penetration_removes_only_the_approach_below_the_gap():
 
 
 def _drop_on_the_beach_face(monkeypatch, t_end, gap):
-    """The steep slope at dp = 0.02 m with one fluid particle left, ``gap`` dp in front of the beach face
+    """The steep slope at dp = DROP_DP with one fluid particle left, ``gap`` dp in front of the beach face
     at x = 2.83 m (1:2.08 from x = 2.07 m), at rest: a drop left behind by the backwash."""
-    scene = isph.load_scene("steep-solid", dp=0.02, t_end=t_end, output_interval=0.02)
+    scene = isph.load_scene("steep-solid", dp=DROP_DP, t_end=t_end, output_interval=0.02)
     build = simulate.build_layout
     cot = scene.geometry.slope_cot
     toe = scene.geometry.flat_length
@@ -83,7 +87,7 @@ def _drop_on_the_beach_face(monkeypatch, t_end, gap):
         fluid = layout.kind == Kind.FLUID
         pos = np.array(layout.position, copy=True)
         i = np.flatnonzero(fluid)[0]
-        pos[i] = np.array([2.83, (2.83 - toe) / cot]) + gap * 0.02 * normal
+        pos[i] = np.array([2.83, (2.83 - toe) / cot]) + gap * DROP_DP * normal
         keep = ~fluid
         keep[i] = True
         return keep_particles(dataclasses.replace(layout, position=pos, velocity=np.zeros_like(pos)), keep)
@@ -103,9 +107,8 @@ def test_a_lone_drop_on_a_beach_face_slides_down_it_without_sinking_in(monkeypat
     result = isph.run(scene)
     assert result.summary["status"] == "ok"
     fluid = np.asarray(sim.particles.fluid)
-    dp = 0.02
     gaps = np.array([_gaps(sim, f.position)[0][fluid][0] for f in result.frames])
-    assert gaps.min() > (MIN_WALL_GAP - 0.025) * dp, gaps.min() / dp
+    assert gaps.min() > (MIN_WALL_GAP - 0.025) * DROP_DP, gaps.min() / DROP_DP
     assert all(f.free_surface[fluid][0] for f in result.frames[1:])
     start, end = result.frames[0].position[fluid][0], result.frames[-1].position[fluid][0]
     assert end[0] < start[0] - 0.1 and end[1] < start[1]  # it slid down the face, 0.1 m or more
@@ -117,8 +120,6 @@ def test_a_fluid_particle_with_no_fluid_neighbour_is_free_surface(others):
     its support is (unsupported; here half a spacing from a bed's top row). With one more fluid particle
     beside it both are held up by the wall, as a sheet one particle thick is (whose flags come from the
     moment, not from unsupported)."""
-    from isph_jax.physics.free_surface import unsupported
-
     dp = 0.01
     h = 1.2 * dp
     bed = np.array([[i * dp, -k * dp] for i in range(-5, 6) for k in range(3)])

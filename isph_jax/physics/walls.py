@@ -50,8 +50,8 @@ def surface_distance(pairs: Pairs, wall_normal, wall_depth) -> jnp.ndarray:
 
 
 def wall_gap(pairs: Pairs, boundary, wall_normal, wall_depth):
-    """Each particle's distance in front of the nearest solid surface ``[n]`` [m], that surface's normal ``[n, 2]``
-    and the boundary neighbour it was measured from ``[n]``.
+    """Each particle's distance in front of the nearest solid surface ``[n]`` [m] and the boundary neighbour
+    it was measured from ``[n]`` (whose ``wall_normal`` is that surface's normal).
 
     The smallest :func:`surface_distance` over the boundary neighbours in the
     support (``boundary`` ``[n]`` bool): the distance to the nearest of their
@@ -66,15 +66,15 @@ def wall_gap(pairs: Pairs, boundary, wall_normal, wall_depth):
     k = jnp.argmin(gap_j, axis=1)
     gap = jnp.take_along_axis(gap_j, k[:, None], axis=1)[:, 0]
     nearest = jnp.where(jnp.isfinite(gap), jnp.take_along_axis(pairs.idx, k[:, None], axis=1)[:, 0], n)
-    return gap, gather(wall_normal, nearest), nearest
+    return gap, nearest
 
 
 def no_penetration(velocity, wall_velocity, gap, normal, min_gap) -> jnp.ndarray:
     """``velocity`` ``[n, 2]`` without its part ``(u - u_wall) . n < 0`` where ``gap < min_gap`` [m].
 
     ``wall_velocity`` ``[n, 2]``: the velocity of the wall each particle is
-    nearest to (the paddle's, or zero); ``gap`` ``[n]`` and ``normal`` ``[n, 2]``
-    from :func:`wall_gap`. A particle moving away from the wall, or along it,
+    nearest to (the paddle's, or zero); ``gap`` ``[n]`` from :func:`wall_gap`
+    and ``normal`` ``[n, 2]`` the ``wall_normal`` of the neighbour it returns. A particle moving away from the wall, or along it,
     keeps its velocity.
     """
     approach = jnp.sum((velocity - wall_velocity) * normal, axis=-1)
