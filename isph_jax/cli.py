@@ -253,6 +253,16 @@ def wave_report(s: dict) -> str:
             lines.append(
                 f"  {LAW_NAMES.get(key, key):34s} {value:7.3f} {value * h0:8.4f} {s['runup_over_h0'] / value:14.3f}"
             )
+        if s.get("laws_at_incident_height_over_h0"):
+            H_in = s["incident_height_m"]
+            lines.append(
+                f"  at the incident height measured at x = {s['incident_gauge_x_m']:g} m, H/h0 = {H_in / h0:.3f} "
+                f"({H_in / s['H']:.3f} of the H asked for):"
+            )
+            for key, value in s["laws_at_incident_height_over_h0"].items():
+                lines.append(
+                    f"  {LAW_NAMES.get(key, key):34s} {value:7.3f} {value * h0:8.4f} {s['runup_over_h0'] / value:14.3f}"
+                )
     elif "slope_cot" in s:
         lines.append("runup: no water reached the beach face")
     for g in s.get("gauges", []):
@@ -262,6 +272,12 @@ def wave_report(s: dict) -> str:
             lines.append(
                 f"gauge x = {g['x_m']:g} m: max elevation {g['eta_max_m']:.4f} m at t = {g['time_s']:.2f} s "
                 f"({g['eta_max_m'] / s['H']:.3f} H)"
+                + (
+                    f"; incident crest {g['incident_eta_m']:.4f} m at t = {g['incident_time_s']:.2f} s "
+                    f"({g['incident_eta_m'] / s['H']:.3f} H)"
+                    if "incident_eta_m" in g
+                    else ""
+                )
             )
     return "\n".join(lines)
 

@@ -24,17 +24,21 @@ SUPPORT = 2.0
 """Support radius in units of the smoothing length h."""
 
 
-def _q(r2, h):
+def _q(r2, h, xp=jnp):
     # Safe square root: the where() keeps d sqrt/d r2 finite at r2 = 0.
     positive = r2 > 0
-    r = jnp.where(positive, jnp.sqrt(jnp.where(positive, r2, 1.0)), 0.0)
+    r = xp.where(positive, xp.sqrt(xp.where(positive, r2, 1.0)), 0.0)
     return r / h
 
 
-def wendland_c2(r2, h):
-    """Kernel value W for squared distance ``r2`` [m^2] and smoothing length ``h`` [m]."""
-    q = _q(r2, h)
-    t = jnp.clip(1.0 - 0.5 * q, 0.0, None)
+def wendland_c2(r2, h, xp=jnp):
+    """Kernel value W for squared distance ``r2`` [m^2] and smoothing length ``h`` [m].
+
+    ``xp=numpy`` evaluates it on the host (measurements on frames, whose array
+    shapes change from frame to frame and would each compile anew in jax).
+    """
+    q = _q(r2, h, xp)
+    t = xp.clip(1.0 - 0.5 * q, 0.0, None)
     return (7.0 / (4.0 * math.pi)) / h**2 * t**4 * (2.0 * q + 1.0)
 
 

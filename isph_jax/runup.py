@@ -34,6 +34,12 @@ W(r - r_j) / lattice_sum`` of all particles (fluid and boundary, so that the
 bed counts as full) first falls below 1/2 going up from the bed at the gauge;
 on an undisturbed lattice this is the water line itself (half a row above the
 top particle centres), and droplets above the surface do not count.
+
+The incident wave height (:func:`incident_windows`, :meth:`WaveProbes.summary`)
+is the crest of a gauge's series before anything reflected from the beach toe
+(or the flume's end wall) can reach it: the laws are written for the wave that
+arrives, and the paddle's wave settles a few per cent below the H it was made
+for, so a run reports the laws at that measured height too.
 """
 
 from __future__ import annotations
@@ -53,6 +59,11 @@ RUNUP_BAND_DP = 2.0
 MIN_FLUID_NEIGHBOURS = 3
 """Fluid neighbours (within 2h, self excluded) that make a particle part of the water body.
 A one-particle-thick tongue along the slope keeps 4 (two either side), a droplet of up to 3 particles fewer."""
+
+INCIDENT_CLEARANCE = 1.5
+"""Distance, in units of the solitary wave's length scale 1/k, that a gauge must stand in front of
+the toe (or the end wall) to read the incident crest alone: what the toe reflects of the wave's front
+then adds at most ``sech^2(2 x 1.5) = 1 %`` of H at the gauge while the crest passes."""
 
 # --------------------------------------------------------------------------
 # Runup laws
@@ -224,7 +235,7 @@ def gauge_elevations(
             continue
         zs = np.arange(z0, min(z_top, near[:, 1].max() + 2.0 * h) + dz, dz)
         d2 = (xg - near[None, :, 0]) ** 2 + (zs[:, None] - near[None, :, 1]) ** 2
-        total = np.asarray(wendland_c2(jnp.asarray(d2), h)) @ v
+        total = wendland_c2(d2, h, np) @ v
         if medium is None:
             fill = total / lattice_sum
         else:
@@ -240,16 +251,58 @@ def gauge_elevations(
     return out
 
 
+def crest_of(times, eta) -> tuple[float, float]:
+    """``(time, height)`` of the largest sample of a series, refined by the parabola through it and
+    its two neighbours (evenly sampled series; the sample itself at either end of the series)."""
+    t, e = np.asarray(times, float), np.asarray(eta, float)
+    i = int(np.nanargmax(e))
+    if i == 0 or i == len(e) - 1 or not np.all(np.isfinite(e[i - 1 : i + 2])):
+        return float(t[i]), float(e[i])
+    y0, y1, y2 = e[i - 1 : i + 2]
+    curvature = y0 - 2.0 * y1 + y2
+    off = 0.5 * (y0 - y2) / curvature if curvature < 0 else 0.0
+    return float(t[i] + off * (t[i + 1] - t[i])), float(y1 - 0.25 * (y0 - y2) * off)
+
+
+def incident_windows(gauges, H, h0, g, reflector_x, crest_x=None) -> list[float | None]:
+    """For each gauge x, the time [s] up to which it sees the incident solitary wave alone, or None.
+
+    The crest, at celerity ``c = sqrt(g (h0 + H))``, passes x at ``t_a`` = the
+    paddle's start delay + x / c (paddle start) or ``(x - crest_x) / c``
+    (profile start, crest at ``crest_x`` at t = 0); the window ends at
+    ``t_a + d / c``, when the crest is at the toe or end wall ``reflector_x``,
+    d ahead. None where the gauge is less than ``INCIDENT_CLEARANCE / k`` in
+    front of the reflector or behind the profile's starting crest.
+    """
+    from . import wavemaker
+
+    k, c = float(wavemaker.wavenumber(H, h0)), float(wavemaker.celerity(H, h0, g))
+    out: list[float | None] = []
+    for x in gauges:
+        d = reflector_x - x
+        if d < INCIDENT_CLEARANCE / k or (crest_x is not None and x < crest_x):
+            out.append(None)
+            continue
+        arrival = (x - crest_x) / c if crest_x is not None else float(wavemaker.start_delay(H, h0, g)) + x / c
+        out.append(arrival + d / c)
+    return out
+
+
 class WaveProbes:
     """Runup and gauge series of one flume run, recorded frame by frame on the host.
 
     ``beach``: where runup is measured (None: no runup); ``gauges``: x of the
     wave gauges; ``bed``: bed elevation function; the other arguments (and the
-    porous ``medium``, or None) as in :func:`gauge_elevations`.
+    porous ``medium``, or None) as in :func:`gauge_elevations`;
+    ``incident_until``: per gauge, the end of the time window in which it reads
+    the incident wave alone, or None (:func:`incident_windows`; all None if omitted).
     """
 
-    def __init__(self, beach: Beach | None, gauges, bed, dp, h, lattice_sum, still_depth, z_top, medium=None):
+    def __init__(
+        self, beach: Beach | None, gauges, bed, dp, h, lattice_sum, still_depth, z_top, medium=None, incident_until=None
+    ):
         self.beach, self.gauges, self.bed = beach, tuple(float(x) for x in gauges), bed
+        self.incident_until = tuple(incident_until) if incident_until is not None else (None,) * len(self.gauges)
         self.medium = medium
         self.dp, self.h, self.lattice_sum = dp, h, lattice_sum
         self.still_depth, self.z_top = still_depth, z_top
@@ -293,7 +346,13 @@ class WaveProbes:
         return [[t, *e.tolist()] for t, e in zip(self.times, self.elevations, strict=True)]
 
     def summary(self) -> dict:
-        """Maximum runup (and when), and each gauge's maximum elevation (and when).
+        """Maximum runup (and when), each gauge's maximum elevation (and when) and incident crest.
+
+        A gauge with an incident window (``incident_until``) whose largest
+        elevation in it is not at the window's end (the crest passed inside it)
+        reports ``incident_eta_m`` and ``incident_time_s``; the one of them
+        nearest the beach gives ``incident_height_m`` (at ``incident_gauge_x_m``)
+        and, on a beach, ``laws_at_incident_height_over_h0``.
 
         ``runup_at_beach_end`` is true when the highest runup particle was within
         the runup band of the end of the beach face: the water reached the top of
@@ -321,6 +380,24 @@ class WaveProbes:
                     gauges.append({"x_m": x, "eta_max_m": None, "time_s": None})
                     continue
                 i = int(np.nanargmax(col))
-                gauges.append({"x_m": x, "eta_max_m": float(col[i]), "time_s": self.times[i]})
+                gauge = {"x_m": x, "eta_max_m": float(col[i]), "time_s": self.times[i]}
+                gauges.append(gauge | self._incident_crest(col, self.incident_until[k]))
             out["gauges"] = gauges
+            measured = [g for g in gauges if "incident_eta_m" in g]
+            if measured:
+                nearest = max(measured, key=lambda g: g["x_m"])
+                H = nearest["incident_eta_m"]
+                out |= {"incident_height_m": H, "incident_gauge_x_m": nearest["x_m"]}
+                if self.beach is not None and H > 0:
+                    out["laws_at_incident_height_over_h0"] = law_predictions(H / self.still_depth, self.beach.slope_cot)
         return out
+
+    def _incident_crest(self, eta: np.ndarray, until: float | None) -> dict:
+        if until is None:
+            return {}
+        t = np.asarray(self.times)
+        window = (t <= until) & np.isfinite(eta)
+        if window.sum() < 3 or int(np.argmax(np.where(window, eta, -np.inf))) == np.flatnonzero(window)[-1]:
+            return {}
+        time, height = crest_of(t[window], eta[window])
+        return {"incident_eta_m": height, "incident_time_s": time}

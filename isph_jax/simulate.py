@@ -796,6 +796,14 @@ def wave_probes(scene: Scene, layout: Layout, medium: Medium | None = None):
     nu = scene.numerics
     beach = layout.beach
     bed = beach.bed if beach is not None else (lambda x: 0.0)
+    H, h0 = wave_of(scene)
+    until = None
+    if H > 0:
+        from .runup import incident_windows
+
+        reflector = beach.toe_x if beach is not None else layout.built["flume_length"]
+        g = float(np.linalg.norm(scene.physics.gravity))
+        until = incident_windows(scene.wave.gauges, H, h0, g, reflector, layout.built.get("crest_x"))
     return WaveProbes(
         beach,
         scene.wave.gauges,
@@ -806,6 +814,7 @@ def wave_probes(scene: Scene, layout: Layout, medium: Medium | None = None):
         layout.still_depth,
         layout.bounds[1][1],
         host_medium(scene, medium),
+        until,
     )
 
 

@@ -22,6 +22,10 @@ def test_default_run_writes_both_outputs(tmp_path):
         assert key in summary
     assert summary["breaking_expected"] is False
     assert "Li & Raichlen (2001)" in proc.stdout and "runup R = " in proc.stdout
+    # ... and at the wave height that reached the gauge at 1 m, the only one 1.5 / k in front of the toe
+    # (k = 1.66 1/m at H/h0 = 0.163: 0.90 m; the toe is at 2.07 m).
+    assert summary["incident_gauge_x_m"] == 1.0 and "li_raichlen" in summary["laws_at_incident_height_over_h0"]
+    assert "at the incident height measured at x = 1 m" in proc.stdout
     runup = (out / "runup.csv").read_text().splitlines()
     assert runup[0] == "time_s,runup_m" and len(runup) == summary["frames"] + 1
     gauges = (out / "gauges.csv").read_text().splitlines()

@@ -171,3 +171,79 @@ def test_probes_flag_runup_at_the_end_of_the_beach():
     probes.record(0.1, pos, np.zeros(len(pos), int))
     summary = probes.summary()
     assert summary["runup_at_beach_end"] is True and summary["runup_time_s"] == 0.1
+
+
+def test_crest_of_a_sampled_solitary_wave():
+    """The crest of ``H sech^2(k c (t - t0))`` sampled every 0.02 s, t0 between samples."""
+    H_, kc, t0 = 0.04, 2.97, 0.333
+    t = np.arange(0.0, 1.0, 0.02)
+    time, height = runup.crest_of(t, H_ / np.cosh(kc * (t - t0)) ** 2)
+    # Near its crest sech^2(x) = 1 - x^2 + 2 x^4 / 3: the parabola through three samples has an error of
+    # about (2/3) (kc dt)^4 H = 1e-7 H in height; in time, the quartic shifts the vertex by well under 1 % of dt.
+    assert height == pytest.approx(H_, rel=1e-5)
+    assert time == pytest.approx(t0, abs=0.01 * 0.02)
+    # At the end of a series the last sample is the answer.
+    assert runup.crest_of(t[:10], t[:10]) == (t[9], t[9])
+
+
+def test_incident_windows_by_hand():
+    # H = 0.042, h0 = 0.21 (H/h0 = 0.2): k = sqrt(3 0.042 / (4 0.21^3)) = sqrt(3.40136) = 1.844278 1/m,
+    # c = sqrt(9.81 0.252) = sqrt(2.47212) = 1.572298 m/s; clearance 1.5 / k = 0.813327 m.
+    H_, h0, g = 0.042, 0.21, 9.81
+    k, c = 1.844278, 1.572298
+    from isph_jax import wavemaker
+
+    delay = float(wavemaker.start_delay(H_, h0, g))
+    # Paddle start, end wall at 4 m: x = 3 m is 1 m in front of it, x = 3.5 m only 0.5 m.
+    w = runup.incident_windows([1.5, 3.0, 3.5], H_, h0, g, 4.0)
+    assert w[0] == pytest.approx(delay + 1.5 / c + 2.5 / c, rel=1e-6)
+    assert w[1] == pytest.approx(delay + 3.0 / c + 1.0 / c, rel=1e-6)
+    assert w[2] is None
+    assert 0.5 < 1.5 / k < 1.0
+    # Profile start with the crest at 1 m: a gauge behind it never sees the incident crest.
+    w = runup.incident_windows([0.5, 2.0], H_, h0, g, 4.0, crest_x=1.0)
+    assert w[0] is None and w[1] == pytest.approx(1.0 / c + 2.0 / c, rel=1e-6)
+
+
+def _water_to_level(level, x0, x1, dp):
+    from isph_jax.scene.build import fitted_spacing
+
+    spacing = fitted_spacing(dp, "hexagonal", level)
+    water = lattice_fill(x0, x1, 0.0, level - 1e-9, dp, "hexagonal", spacing)
+    bed = lattice_fill(x0 - 0.1, x1 + 0.1, -0.04, -1e-9, dp, "hexagonal", spacing)
+    return np.concatenate([water, bed]), np.concatenate([np.zeros(len(water), int), np.ones(len(bed), int)])
+
+
+def test_probes_read_the_incident_crest_before_the_reflection():
+    """Frames of level water whose height follows an incident solitary crest and, later, a higher reflected one.
+
+    The gauge at 0.5 m, 1 m in front of the toe at 1.5 m, reports the incident crest (its largest elevation
+    is the reflected one); the gauge at 1 m, 0.5 m from the toe (less than 1.5 / k = 0.775 m), reports none.
+    The summary gives the laws at the measured incident height.
+    """
+    dp, h, h0, H_, g = 0.01, 0.012, 0.2, 0.04, 9.81
+    beach = runup.Beach(toe_x=1.5, slope_cot=2.08, end_x=3.0, still_depth=h0)
+    from isph_jax import wavemaker
+
+    k, c = float(wavemaker.wavenumber(H_, h0)), float(wavemaker.celerity(H_, h0, g))
+    gauges = [0.5, 1.0]
+    until = runup.incident_windows(gauges, H_, h0, g, beach.toe_x, crest_x=0.0)
+    assert until[1] is None
+    arrival = 0.5 / c
+
+    def eta(t):  # incident crest at the gauge at t_a, reflected (1.5 H) when it has been to the toe and back
+        return H_ / np.cosh(k * c * (t - arrival)) ** 2 + 1.5 * H_ / np.cosh(k * c * (t - arrival - 2.0 / c)) ** 2
+
+    probes = runup.WaveProbes(beach, gauges, beach.bed, dp, h, lattice_kernel_sum(1 / 1.2), h0, 0.5, None, until)
+    for t in np.arange(0.0, 2.0, 0.02):
+        pos, kind = _water_to_level(h0 + eta(t), 0.3, 1.2, dp)
+        probes.record(t, pos, kind)
+    s = probes.summary()
+    first, second = s["gauges"]
+    assert first["eta_max_m"] == pytest.approx(1.5 * H_, abs=0.03 * dp)  # the reflected crest
+    # The gauge follows the level to 2 % of a spacing (test above), the sampled crest to 1e-5 H.
+    assert first["incident_eta_m"] == pytest.approx(H_, abs=0.03 * dp)
+    assert first["incident_time_s"] == pytest.approx(arrival, abs=0.005)
+    assert "incident_eta_m" not in second
+    assert s["incident_gauge_x_m"] == 0.5 and s["incident_height_m"] == first["incident_eta_m"]
+    assert s["laws_at_incident_height_over_h0"] == runup.law_predictions(first["incident_eta_m"] / h0, 2.08)

@@ -95,13 +95,21 @@ def test_runup_against_the_laws(scene_name, height_ratio, law, validation):
     scene = isph.load_scene(scene_name, dp=0.01, height_ratio=height_ratio, t_end=T_END[scene_name])
     s = isph.run(scene, keep_frames=False).summary
     error = s["runup_over_h0"] / s["laws_runup_over_h0"][law] - 1
+    # For the record, not the tolerance: the law at the wave height that reached the gauge nearest the toe.
+    measured = s.get("laws_at_incident_height_over_h0", {}).get(law)
+    incident = (
+        f"; at the incident height measured at x = {s['incident_gauge_x_m']:g} m ({s['incident_height_m'] / s['H']:.3f} H) "
+        f"{measured:.3f}: {s['runup_over_h0'] / measured - 1:+.1%}"
+        if measured
+        else ""
+    )
     validation(
         f"runup-{scene_name}-{height_ratio:g}",
         f"{scene_name.partition('-')[0]} solid slope 1:{s['slope_cot']:g}, paddle"
         + (" (breaking)" if s["breaking_expected"] else ""),
         f"H/h0 = {height_ratio:g}",
         LAW_NAMES[law],
-        f"R/h0 = {s['runup_over_h0']:.3f} against {s['laws_runup_over_h0'][law]:.3f}: {error:+.1%}",
+        f"R/h0 = {s['runup_over_h0']:.3f} against {s['laws_runup_over_h0'][law]:.3f}: {error:+.1%}{incident}",
         s["status"] == "ok" and abs(error) < 0.15,
         "15 %",
         scene.numerics.dp,

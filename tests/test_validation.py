@@ -16,6 +16,7 @@ import pytest
 
 import isph_jax as isph
 from isph_jax import Kind, simulate, sloshing
+from isph_jax.runup import crest_of
 
 from .helpers import load_reference
 
@@ -322,15 +323,6 @@ def test_poiseuille_developing_profile(validation):
     assert max(errors) < 0.02
 
 
-def crest_time_and_height(t: np.ndarray, eta: np.ndarray) -> tuple[float, float]:
-    """Time and height of the largest sample of a gauge series, refined by the parabola through
-    it and its two neighbours (the series is sampled every output interval)."""
-    i = int(np.nanargmax(eta))
-    y0, y1, y2 = eta[i - 1 : i + 2]
-    off = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
-    return float(t[i] + off * (t[i + 1] - t[i])), float(y1 - 0.25 * (y0 - y2) * off)
-
-
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
@@ -357,8 +349,8 @@ def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path, valid
     assert s["status"] == "ok" and s["max_ppe_residual"] <= scene.numerics.ppe_max_residual
     data = np.loadtxt(tmp_path / "run" / "gauges.csv", delimiter=",", skiprows=1)
     H, h0 = s["H"], s["h0"]
-    t1, eta1 = crest_time_and_height(data[:, 0], data[:, 1])
-    t2, _ = crest_time_and_height(data[:, 0], data[:, 2])
+    t1, eta1 = crest_of(data[:, 0], data[:, 1])
+    t2, eta2 = crest_of(data[:, 0], data[:, 2])
     # Height within 5 % of the target at the first gauge (measured 0.945 H); celerity within 3 % of
     # sqrt(g (h0 + H)) between the gauges (measured +2.4 %); the crest times are good to about 1 ms
     # (a tenth of the sampling interval), 0.1 % of the 0.97 s between them.
@@ -374,6 +366,9 @@ def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path, valid
         "5 %, 3 %",
         scene.numerics.dp,
     )
+    # The summary's incident crests are these crests (gauges.csv holds 9 digits): the windows of the run
+    # (until the crest is at the end wall, 2.5 and 1 m ahead) hold them.
+    assert [g["incident_eta_m"] for g in s["gauges"]] == pytest.approx([eta1, eta2], rel=1e-8)
     assert eta1 == pytest.approx(H, rel=0.05)
     assert c == pytest.approx(c_ref, rel=0.03)
 

@@ -81,17 +81,21 @@ def kozeny_carman(grain_diameter, porosity):
     return grain_diameter**2 * porosity**3 / (150.0 * (1.0 - porosity) ** 2)
 
 
-def fill_at(medium: Medium, position) -> jnp.ndarray:
-    """Bilinear interpolation of the fill at ``position`` ``[n, 2]``; 0 off the grid."""
+def fill_at(medium: Medium, position, xp=jnp) -> jnp.ndarray:
+    """Bilinear interpolation of the fill at ``position`` ``[n, 2]``; 0 off the grid.
+
+    ``xp=numpy`` (with the medium's arrays in numpy) evaluates it on the host;
+    so do ``xp`` of :func:`apparent_porosity` and :func:`lattice_factors`.
+    """
     g = (position - medium.origin) / medium.spacing
     nx, nz = medium.fill.shape
-    i0 = jnp.floor(g).astype(jnp.int32)
+    i0 = xp.floor(g).astype(xp.int32)
     t = g - i0
     # The grid's outer ring is zero (it extends 2h beyond the last porous particle),
     # so clamping the cell index reads zero for any point off the grid.
-    ix = jnp.clip(i0[:, 0], 0, nx - 2)
-    iz = jnp.clip(i0[:, 1], 0, nz - 2)
-    off = jnp.any((i0 < 0) | (i0 > jnp.array([nx - 2, nz - 2])), axis=1)
+    ix = xp.clip(i0[:, 0], 0, nx - 2)
+    iz = xp.clip(i0[:, 1], 0, nz - 2)
+    off = xp.any((i0 < 0) | (i0 > xp.array([nx - 2, nz - 2])), axis=1)
     tx, tz = t[:, 0], t[:, 1]
     f = medium.fill
     value = (
@@ -100,20 +104,20 @@ def fill_at(medium: Medium, position) -> jnp.ndarray:
         + (1 - tx) * tz * f[ix, iz + 1]
         + tx * tz * f[ix + 1, iz + 1]
     )
-    return jnp.where(off, 0.0, value)
+    return xp.where(off, 0.0, value)
 
 
-def apparent_porosity(fill, porosity) -> jnp.ndarray:
+def apparent_porosity(fill, porosity, xp=jnp) -> jnp.ndarray:
     """``Nw_i = 1 - (1 - Nw) f_i`` clipped to ``[Nw, 1]`` (section 3)."""
-    return jnp.clip(1.0 - (1.0 - porosity) * fill, porosity, 1.0)
+    return xp.clip(1.0 - (1.0 - porosity) * fill, porosity, 1.0)
 
 
-def lattice_factors(medium: Medium, local_porosity, h, dp):
+def lattice_factors(medium: Medium, local_porosity, h, dp, xp=jnp):
     """``(lattice_sum, gradient_factor, laplacian_factor)`` ``[n]`` at ``kappa = h sqrt(Nw_i) / dp``."""
-    kappa = h * jnp.sqrt(local_porosity) / dp
+    kappa = h * xp.sqrt(local_porosity) / dp
 
     def at(table):
-        return jnp.interp(kappa, medium.kappa, table)
+        return xp.interp(kappa, medium.kappa, table)
 
     return at(medium.lattice_sum), at(medium.gradient_factor), at(medium.laplacian_factor)
 
@@ -285,7 +289,7 @@ def kernel_sums(points: np.ndarray, sources: np.ndarray, h: float, weights: np.n
     for start in range(0, len(points), chunk):
         part = points[start : start + chunk]
         pairs = cKDTree(part).sparse_distance_matrix(tree, SUPPORT * h, output_type="coo_matrix")
-        w = np.asarray(wendland_c2(jnp.asarray(pairs.data**2), h))
+        w = wendland_c2(pairs.data**2, h, np)
         if weights is not None:
             w = w * weights[pairs.col]
         out[start : start + chunk] = np.bincount(pairs.row, weights=w, minlength=len(part))
@@ -430,13 +434,14 @@ class HostMedium:
     """
 
     def __init__(self, medium: Medium, porosity: float, h: float, dp: float):
-        self.medium = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), medium)
+        # numpy throughout: frames differ in shape, and jax would compile each one anew.
+        self.medium = jax.tree_util.tree_map(lambda a: np.asarray(a, np.float64), medium)
         self.nw, self.h, self.dp = float(porosity), float(h), float(dp)
 
     def porosity(self, points) -> np.ndarray:
-        fill = fill_at(self.medium, jnp.asarray(points, jnp.float64))
-        return np.asarray(apparent_porosity(fill, self.nw))
+        fill = fill_at(self.medium, np.asarray(points, np.float64), np)
+        return apparent_porosity(fill, self.nw, np)
 
     def lattice_sum(self, local_porosity) -> np.ndarray:
-        nw = jnp.asarray(local_porosity, jnp.float64)
-        return np.asarray(lattice_factors(self.medium, nw, self.h, self.dp)[0])
+        nw = np.asarray(local_porosity, np.float64)
+        return lattice_factors(self.medium, nw, self.h, self.dp, np)[0]
