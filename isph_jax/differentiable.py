@@ -25,8 +25,11 @@ What differs from :func:`isph_jax.simulate.run`
 - **Runup sampled every step**, not every output frame, on device: the
   highest fluid particle within ``RUNUP_BAND_DP dp`` of the beach face with at
   least ``MIN_FLUID_NEIGHBOURS`` fluid neighbours within 2h, as
-  :func:`isph_jax.runup.runup_of_frame` (which counts neighbours with a
-  kd-tree on the host; here the step's own neighbour list is used).
+  :func:`isph_jax.runup.runup_of_frame` counts them with a kd-tree on the
+  host (here the step's own neighbour list is used); the host measurement also
+  asks that the particle be connected to the largest group of fluid
+  particles, which a traced step does not check, so a clump of spray that
+  collects on the face can count here and not there.
 
 Gradients
 ---------

@@ -27,8 +27,9 @@ Measurement
 The runup of a frame (:func:`runup_of_frame`) is the largest ``z - h0`` over
 fluid particle centres within ``RUNUP_BAND_DP * dp`` of the beach face that
 are part of the water body (at least ``MIN_FLUID_NEIGHBOURS`` other fluid
-particles within the kernel support 2h), so an isolated droplet thrown up
-the slope does not count. The gauge elevation (:func:`gauge_elevations`) is
+particles within the kernel support 2h, and connected to the largest group of
+fluid particles through neighbours within 2h), so neither an isolated droplet
+thrown up the slope nor a clump of them that collected on the face counts. The gauge elevation (:func:`gauge_elevations`) is
 the height at which the kernel-interpolated fill fraction ``sum_j dp^2
 W(r - r_j) / lattice_sum`` of all particles (fluid and boundary, so that the
 bed counts as full) first falls below 1/2 going up from the bed at the gauge;
@@ -48,6 +49,8 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .kernels import wendland_c2
@@ -170,12 +173,21 @@ class Beach(NamedTuple):
 
 
 def water_body(position: np.ndarray, fluid: np.ndarray, radius: float, min_neighbours: int) -> np.ndarray:
-    """``[n]`` bool: fluid particles with at least ``min_neighbours`` other fluid particles within ``radius``."""
+    """``[n]`` bool: fluid particles of the water body.
+
+    Those with at least ``min_neighbours`` other fluid particles within
+    ``radius`` that belong to the largest group of fluid particles connected
+    through neighbours within ``radius`` of each other: a clump of spray that
+    has collected on the beach face, however dense, is not the water body.
+    """
     out = np.zeros(len(position), bool)
     idx = np.flatnonzero(fluid)
     if len(idx):
-        counts = cKDTree(position[idx]).query_ball_point(position[idx], radius, return_length=True)
-        out[idx] = counts - 1 >= min_neighbours
+        pairs = cKDTree(position[idx]).query_pairs(radius, output_type="ndarray")
+        counts = np.bincount(pairs.ravel(), minlength=len(idx))
+        links = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx), len(idx)))
+        _, group = connected_components(links, directed=False)
+        out[idx] = (group == np.argmax(np.bincount(group))) & (counts >= min_neighbours)
     return out
 
 

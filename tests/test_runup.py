@@ -121,6 +121,30 @@ def test_runup_ignores_droplets_and_boundary_particles():
     assert -2 * DP < r0 < 0.0
 
 
+def test_runup_ignores_a_clump_of_spray_on_the_face():
+    """Five particles 1.5 dp apart (the three inner ones with 3 of the others within 2h = 2.4 dp), on the face
+    0.2 m above the water's edge (the face ends 0.05 m higher), are not the water body unless water joins them."""
+    pts = _water_on_beach(0.25)
+    r0, _ = runup.runup_of_frame(pts, np.ones(len(pts), bool), BEACH, DP, H)
+    n = np.array([-1.0, 2.0]) / np.sqrt(5.0)
+    t = np.array([2.0, 1.0]) / np.sqrt(5.0)
+    foot = np.array([1.0 + 2 * 0.45, 0.45]) + 0.5 * DP * n
+    clump = np.array([foot + 1.5 * DP * (i * t + j * n) for i, j in [(0, 0), (1, 0), (2, 0), (0, 1), (1, 1)]])
+    pos = np.concatenate([pts, clump])
+    fluid = np.ones(len(pos), bool)
+    assert runup.water_body(pos, fluid, 2 * H, runup.MIN_FLUID_NEIGHBOURS)[len(pts) :].sum() == 0
+    assert runup.runup_of_frame(pos, fluid, BEACH, DP, H)[0] == r0
+    # Joined to the water by a tongue two particles thick, the same particles are part of it.
+    s_ = np.arange(0.0, 0.2 * np.sqrt(5.0) + DP, DP)  # 0.2 m up a 1:2 face
+    edge = np.array([1.0 + 2 * 0.25, 0.25])
+    tongue = np.array([edge + si * t + (k + 0.5) * DP * n for si in s_ for k in range(2)])
+    tongue = tongue[(tongue @ t) < (foot @ t)]
+    pos = np.concatenate([pts, tongue, clump])
+    assert runup.water_body(pos, np.ones(len(pos), bool), 2 * H, runup.MIN_FLUID_NEIGHBOURS)[-5:].sum() >= 3
+    r, _ = runup.runup_of_frame(pos, np.ones(len(pos), bool), BEACH, DP, H)
+    assert r >= foot[1] - 0.2 > r0 + 0.15
+
+
 def test_gauge_reads_the_water_line_of_a_lattice_at_rest():
     """On an undisturbed lattice the fill fraction crosses 1/2 at the water line (half a row above the top row)."""
     dp, h = 0.01, 0.012
