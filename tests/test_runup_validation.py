@@ -37,7 +37,8 @@ CASES = [
     # the same run); +25.0 % before that, when the wall lattice
     # held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
     ("steep-solid", 0.1, "li_raichlen"),
-    # -8.6 % (R/h0 0.400 against 0.438) on 2026-12-24 with the wall condition at 0.1 dp (-5.5 %, 0.414, at 0.25 dp;
+    # -8.6 % (R/h0 0.400 against 0.438) on 2026-12-24 with the wall condition at 0.1 dp, -0.3 % against the law at
+    # the incident height (0.935 H at x = 1 m; H/h0 = 0.1 has no gauge 1.5 / k = 1.15 m in front of the toe) (-5.5 %, 0.414, at 0.25 dp;
     # -5.9 %, 0.412, without it on the same machine); -1.8 % (0.430) on 2026-12-22, on another machine, with the
     # moment test of the free surface;
     # -5.8 % (0.412) the same day with the spread test, the bed rows and the moving paddle corner;
@@ -55,7 +56,8 @@ CASES = [
             raises=AssertionError,
             reason=(
                 "known: the runup grows less with H than the law: -21.3 % at dp = 0.01 m (R/h0 0.599 against 0.761, "
-                "2026-12-24, with the wall condition; -23.1 %, 0.585, with it at 0.25 dp; -19.3 %, 0.614, without it on "
+                "2026-12-24, with the wall condition; -13.1 % against the law at the incident height, 0.927 H at "
+                "x = 1 m; -23.1 %, 0.585, with it at 0.25 dp; -19.3 %, 0.614, without it on "
                 "the same machine; on another machine that build stopped at 3.89 s, a lone drop on the beach face sunk "
                 "into the wall lattice and solved to 279 kPa); -19.2 % "
                 "(R/h0 0.614 against 0.761, 2026-12-22, with the spread test, the bed rows and the moving paddle corner; -19.7 %, 0.611, on 2026-12-21 "
