@@ -248,21 +248,22 @@ def wave_report(s: dict) -> str:
                 )
             )
             lines.append("  the laws below are for the same slope when solid:")
-        lines.append(f"  {'law':34s} {'R/h0':>7s} {'R [m]':>8s} {'simulated/law':>14s}")
-        for key, value in s["laws_runup_over_h0"].items():
-            lines.append(
+
+        def law_rows(laws: dict) -> list[str]:
+            return [
                 f"  {LAW_NAMES.get(key, key):34s} {value:7.3f} {value * h0:8.4f} {s['runup_over_h0'] / value:14.3f}"
-            )
+                for key, value in laws.items()
+            ]
+
+        lines.append(f"  {'law':34s} {'R/h0':>7s} {'R [m]':>8s} {'simulated/law':>14s}")
+        lines += law_rows(s["laws_runup_over_h0"])
         if s.get("laws_at_incident_height_over_h0"):
             H_in = s["incident_height_m"]
             lines.append(
                 f"  at the incident height measured at x = {s['incident_gauge_x_m']:g} m, H/h0 = {H_in / h0:.3f} "
                 f"({H_in / s['H']:.3f} of the H asked for):"
             )
-            for key, value in s["laws_at_incident_height_over_h0"].items():
-                lines.append(
-                    f"  {LAW_NAMES.get(key, key):34s} {value:7.3f} {value * h0:8.4f} {s['runup_over_h0'] / value:14.3f}"
-                )
+            lines += law_rows(s["laws_at_incident_height_over_h0"])
     elif "slope_cot" in s:
         lines.append("runup: no water reached the beach face")
     for g in s.get("gauges", []):

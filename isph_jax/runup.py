@@ -289,14 +289,15 @@ def incident_windows(gauges, H, h0, g, reflector_x, crest_x=None) -> list[float 
     from . import wavemaker
 
     k, c = float(wavemaker.wavenumber(H, h0)), float(wavemaker.celerity(H, h0, g))
+    # Time at which the crest would pass x = 0.
+    t0 = -crest_x / c if crest_x is not None else float(wavemaker.start_delay(H, h0, g))
     out: list[float | None] = []
     for x in gauges:
         d = reflector_x - x
         if d < INCIDENT_CLEARANCE / k or (crest_x is not None and x < crest_x):
             out.append(None)
-            continue
-        arrival = (x - crest_x) / c if crest_x is not None else float(wavemaker.start_delay(H, h0, g)) + x / c
-        out.append(arrival + d / c)
+        else:
+            out.append(t0 + x / c + d / c)
     return out
 
 

@@ -791,7 +791,7 @@ def wave_probes(scene: Scene, layout: Layout, medium: Medium | None = None):
     """The runup and gauge recorder of a flume scene, or None (``medium``: the scene's porous medium)."""
     if layout.still_depth is None:
         return None
-    from .runup import WaveProbes
+    from .runup import WaveProbes, incident_windows
 
     nu = scene.numerics
     beach = layout.beach
@@ -799,8 +799,6 @@ def wave_probes(scene: Scene, layout: Layout, medium: Medium | None = None):
     H, h0 = wave_of(scene)
     until = None
     if H > 0:
-        from .runup import incident_windows
-
         reflector = beach.toe_x if beach is not None else layout.built["flume_length"]
         g = float(np.linalg.norm(scene.physics.gravity))
         until = incident_windows(scene.wave.gauges, H, h0, g, reflector, layout.built.get("crest_x"))

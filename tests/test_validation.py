@@ -323,6 +323,27 @@ def test_poiseuille_developing_profile(validation):
     assert max(errors) < 0.02
 
 
+@pytest.fixture(scope="module")
+def solitary_flat(tmp_path_factory):
+    """A paddle-made solitary wave, H/h0 = 0.2, h0 = 0.21 m, dp = 0.02 m (2100 fluid particles), gauges at
+    1.5 and 3.0 m: ``(scene, summary, gauges.csv as an array)``."""
+    scene = isph.load_scene(
+        "solitary-flat", dp=0.02, flume_length=4.0, gauges=[1.5, 3.0], t_end=3.5, output_interval=0.01
+    )
+    out = tmp_path_factory.mktemp("solitary") / "run"
+    result = isph.run(scene, out=out, keep_frames=False)
+    return scene, result.summary, np.loadtxt(out / "gauges.csv", delimiter=",", skiprows=1)
+
+
+def test_summary_reports_the_incident_crests_of_the_gauges(solitary_flat):
+    """The summary's incident crests are the crests of the gauge series (gauges.csv holds 9 digits): the
+    windows of the run (until the crest is at the end wall, 2.5 and 1 m ahead of the gauges) hold them."""
+    _, s, data = solitary_flat
+    crests = [crest_of(data[:, 0], data[:, k])[1] for k in (1, 2)]
+    assert [g["incident_eta_m"] for g in s["gauges"]] == pytest.approx(crests, rel=1e-8)
+    assert s["incident_gauge_x_m"] == 3.0 and s["incident_height_m"] == s["gauges"][1]["incident_eta_m"]
+
+
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
@@ -335,22 +356,16 @@ def test_poiseuille_developing_profile(validation):
     "modulus under pressure (kernels.lattice_shear_modulus) predicts 1.1 % (6.0 % at 1.2 dp); +5.1 % at dp = 0.01 m "
     "(0.950 H at 1.5 m) and +3.1 % with h = 1.43 dp (0.991 H) on 2026-12-22: it does not shrink with dp",
 )
-def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path, validation):
-    """A paddle-made solitary wave, H/h0 = 0.2, h0 = 0.21 m, dp = 0.02 m (2100 fluid particles).
-
-    Gauges at 1.5 m (about 7 h0 from the paddle, where the wave has formed) and 3.0 m; the end wall
-    at 4 m reflects only the front, below 1e-4 H at the gauges while the crest passes.
+def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(solitary_flat, validation):
+    """The solitary wave of ``solitary_flat``: gauges at 1.5 m (about 7 h0 from the paddle, where the wave
+    has formed) and 3.0 m; the end wall at 4 m reflects only the front, below 1e-4 H at the gauges while
+    the crest passes.
     """
-    scene = isph.load_scene(
-        "solitary-flat", dp=0.02, flume_length=4.0, gauges=[1.5, 3.0], t_end=3.5, output_interval=0.01
-    )
-    result = isph.run(scene, out=tmp_path / "run", keep_frames=False)
-    s = result.summary
+    scene, s, data = solitary_flat
     assert s["status"] == "ok" and s["max_ppe_residual"] <= scene.numerics.ppe_max_residual
-    data = np.loadtxt(tmp_path / "run" / "gauges.csv", delimiter=",", skiprows=1)
     H, h0 = s["H"], s["h0"]
     t1, eta1 = crest_of(data[:, 0], data[:, 1])
-    t2, eta2 = crest_of(data[:, 0], data[:, 2])
+    t2, _ = crest_of(data[:, 0], data[:, 2])
     # Height within 5 % of the target at the first gauge (measured 0.945 H); celerity within 3 % of
     # sqrt(g (h0 + H)) between the gauges (measured +2.4 %); the crest times are good to about 1 ms
     # (a tenth of the sampling interval), 0.1 % of the 0.97 s between them.
@@ -366,9 +381,6 @@ def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(tmp_path, valid
         "5 %, 3 %",
         scene.numerics.dp,
     )
-    # The summary's incident crests are these crests (gauges.csv holds 9 digits): the windows of the run
-    # (until the crest is at the end wall, 2.5 and 1 m ahead) hold them.
-    assert [g["incident_eta_m"] for g in s["gauges"]] == pytest.approx([eta1, eta2], rel=1e-8)
     assert eta1 == pytest.approx(H, rel=0.05)
     assert c == pytest.approx(c_ref, rel=0.03)
 
