@@ -353,7 +353,7 @@ def test_summary_reports_the_incident_crests_of_the_gauges(solitary_flat):
     "corner of the paddle; +3.6 % and 0.990 H before it, +3.2 % and 0.978 H before the bed rows of the PPE, "
     "+5.2 % and 1.000 H before the cut-support correction, +4.2 % before the clamp of suction next to the free "
     "surface, -1.3 % while the wall lattice held the bottom row); +3.1 % at h = 1.4 dp, where the lattice's shear "
-    "modulus under pressure (kernels.lattice_shear_modulus) predicts 1.1 % (6.0 % at 1.2 dp); +5.1 % at dp = 0.01 m "
+    "modulus under pressure (kernels.lattice_shear_modulus) predicts 1.1 % (6.0 % at 1.2 dp); +5.0 % and 0.936 H at dp = 0.01 m on 2026-12-24, +5.1 % "
     "(0.950 H at 1.5 m) and +3.1 % with h = 1.43 dp (0.991 H) on 2026-12-22: it does not shrink with dp",
 )
 def test_solitary_wave_from_the_paddle_keeps_height_and_celerity(solitary_flat, validation):
