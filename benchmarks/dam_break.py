@@ -3,7 +3,9 @@
 A water column ``a = 1 m`` wide and ``2a`` high at the left wall of a
 4 m x 4 m tank (``dp = 0.02 m``, ``t_end = 0.5 s``, a frame every 0.01 s) is
 run with ``isph_jax.run(scene, progress=False)`` once per dtype, in the same
-process. Reported per dtype:
+process, at each largest time step of ``--dt-max`` (the scene's default
+2.5e-4 s and 1e-3 s, the flume scenes' value, under which still water at this
+spacing stays quiet: README, Known limitations). Reported per run:
 
 - wall time of the run without compilation (``summary["wall_time_s"] -
   summary["compile_time_s"]``; it includes copying the frames to the host),
@@ -24,7 +26,7 @@ the repository.
 
 Run::
 
-    python benchmarks/dam_break.py [--dtypes float64,float32] [--t-end 0.5]
+    python benchmarks/dam_break.py [--dtypes float64,float32] [--dt-max scene,1e-3] [--t-end 0.5]
 
 Writes ``benchmarks/results/dam_break.json``.
 """
@@ -88,7 +90,7 @@ def front_error(T_sim, Z_sim, T_ref, Z_ref, t_ref_max: float) -> dict:
     }
 
 
-def run_one(dtype: str, args: argparse.Namespace, references: dict) -> dict:
+def run_one(dtype: str, dt_max: float | None, args: argparse.Namespace, references: dict) -> dict:
     scene = isph_jax.load_scene(
         "dam-break",
         {
@@ -100,6 +102,7 @@ def run_one(dtype: str, args: argparse.Namespace, references: dict) -> dict:
             "t_end": args.t_end,
             "output_interval": args.output_interval,
             "dtype": dtype,
+            **({} if dt_max is None else {"dt_max": dt_max}),
             **(parse_set_options(args.set) if dtype == "float32" else {}),
         },
     )
@@ -113,6 +116,7 @@ def run_one(dtype: str, args: argparse.Namespace, references: dict) -> dict:
     rate = t_run / wall if frames and wall > 0 else math.nan
     out = {
         "dtype": dtype,
+        "dt_max": scene.numerics.dt_max,
         "status": status,
         "n_fluid": summary.get("n_fluid"),
         "n_boundary": summary.get("n_boundary"),
@@ -142,6 +146,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--dtypes", default="float64,float32", help="comma-separated: float64,float32")
     parser.add_argument("--dp", type=float, default=0.02, help="particle spacing [m]")
+    parser.add_argument(
+        "--dt-max",
+        default="scene,1e-3",
+        help="comma-separated largest time steps [s] to run each dtype at; 'scene' is the dam-break scene's "
+        "default (2.5e-4 s); the CFL and force limits act below each",
+    )
     parser.add_argument("--t-end", type=float, default=0.5, help="simulated time [s]")
     parser.add_argument("--output-interval", type=float, default=0.01, help="time between frames [s]")
     parser.add_argument("--column-width", type=float, default=1.0, help="column width a [m] (height 2a)")
@@ -172,16 +182,22 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"reference files not found in {args.validation_dir}: {', '.join(missing)} (see --validation-dir)")
     references = {name: load_reference(args.validation_dir / f) for name, f in REFERENCES.items()}
 
+    try:
+        dt_maxes = [None if v.strip() == "scene" else float(v) for v in args.dt_max.split(",")]
+    except ValueError:
+        parser.error(f"--dt-max: expected comma-separated numbers or 'scene', got {args.dt_max!r}")
     results = []
-    for dtype in dtypes:
-        r = run_one(dtype, args, references)
-        results.append(r)
-        print(
-            f"{dtype}: {r['status']}, {r['steps']} steps, {r['wall_s']:.1f} s wall (+{r['compile_s']:.1f} s compile)",
-            flush=True,
-        )
+    for dt_max in dt_maxes:
+        for dtype in dtypes:
+            r = run_one(dtype, dt_max, args, references)
+            results.append(r)
+            print(
+                f"{dtype}, dt_max {r['dt_max']:g} s: {r['status']}, {r['steps']} steps, {r['wall_s']:.1f} s wall "
+                f"(+{r['compile_s']:.1f} s compile)",
+                flush=True,
+            )
 
-    headers = ["dtype", "n_fluid", "steps", "wall s", "compile s", "sim s/wall s", "x ref rate"]
+    headers = ["dtype", "dt_max", "n_fluid", "steps", "wall s", "compile s", "sim s/wall s", "x ref rate"]
     headers += ["max PPE res", "MM err %", "KO err %", "status"]
     rows = []
     for r in results:
@@ -189,6 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(
             [
                 r["dtype"],
+                f"{r['dt_max']:g}",
                 r["n_fluid"],
                 r["steps"],
                 r["wall_s"],
@@ -216,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, e in r.get("errors", {}).items():
             pts = zip(e["T"], e["Z_sim"], e["Z_ref"], strict=True)
             text = ", ".join(f"T={T:.3f}: Z {zs:.3f} vs {zr:.3f}" for T, zs, zr in pts) or "no reference point in range"
-            print(f"  {r['dtype']} {name}: {text}")
+            print(f"  {r['dtype']} dt_max {r['dt_max']:g} {name}: {text}")
     write_json(
         args.out,
         {
@@ -227,6 +244,7 @@ def main(argv: list[str] | None = None) -> int:
                 "column_height_m": 2 * args.column_width,
                 "tank_m": [args.tank, args.tank],
                 "dp": args.dp,
+                "dt_max": args.dt_max,
                 "t_end": args.t_end,
                 "output_interval": args.output_interval,
                 "t_ref_max": args.t_ref_max,

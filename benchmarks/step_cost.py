@@ -106,8 +106,9 @@ def bench(n_target: int, dtype: str, args: argparse.Namespace) -> dict:
     idx, _, _ = st["neighbours"](r)
     t = state.time
     local = st["medium"](r, particles, params)
-    u_star, r_star, acc, body_accel = st["predictor"](r, u, idx, local, particles, params, t, dt)
-    system = st["ppe_setup"](r_star, u_star, idx, local, particles, params, dt, body_accel)
+    u_star, r_star, acc, body_accel, _ = st["predictor"](r, u, idx, local, particles, params, t, dt)
+    p_prev = state.pressure
+    system = st["ppe_setup"](r_star, u_star, idx, local, particles, params, dt, body_accel, p_prev)
     p, residual = st["ppe_solve"](system, state.pressure, r_star, particles, params, body_accel)
     block(p)
 
@@ -115,7 +116,9 @@ def bench(n_target: int, dtype: str, args: argparse.Namespace) -> dict:
         "neighbours": lambda: block(st["neighbours"](r)),
         "medium": lambda: block(st["medium"](r, particles, params)),
         "predictor": lambda: block(st["predictor"](r, u, idx, local, particles, params, t, dt)),
-        "ppe_setup": lambda: block(st["ppe_setup"](r_star, u_star, idx, local, particles, params, dt, body_accel)),
+        "ppe_setup": lambda: block(
+            st["ppe_setup"](r_star, u_star, idx, local, particles, params, dt, body_accel, p_prev)
+        ),
         "ppe_solve": lambda: block(st["ppe_solve"](system, state.pressure, r_star, particles, params, body_accel)),
         "corrector": lambda: block(st["corrector"](system, p, r, u, u_star, r_star, acc, local, particles, params, dt)),
         "step": lambda: block(step(state, particles, params, dt)),
@@ -174,7 +177,17 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
 
-    headers = ["dtype", "n_fluid", "n_total", "neigh ms", "pred ms", "ppe setup ms", "cg solve ms", "corr ms"]
+    headers = [
+        "dtype",
+        "n_fluid",
+        "n_total",
+        "neigh ms",
+        "medium ms",
+        "pred ms",
+        "ppe setup ms",
+        "cg solve ms",
+        "corr ms",
+    ]
     headers += ["sum ms", "step ms", "cg %", "residual", "us/particle"]
     rows = []
     for r in results:

@@ -38,7 +38,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .pairs import Pairs, gather, moment_matrix
+from .pairs import Pairs, gather, moment_matrix, weighted_neighbour_sum
 
 # A wall whose normal is within 45 degrees of the vertical carries the water's weight (a bed,
 # a beach face); see :func:`bed_rows`.
@@ -222,9 +222,10 @@ def solve_pressure(
     diag = jnp.sum(coupling, axis=1)
     diag = jnp.where(unknown & (diag > 0), diag, 1.0)
     mask = unknown.astype(coeff.dtype)
+    coupling_t, idx_t = coupling.T, idx.T
 
     def operator(x):
-        coupled = jnp.sum(coupling * gather(x * mask, idx), axis=1)
+        coupled = weighted_neighbour_sum(coupling_t, x * mask, idx_t)
         return jnp.where(unknown, diag * x - coupled, x)
 
     rhs = jnp.where(unknown, -source + jnp.sum(coeff * offset, axis=1), 0.0)
@@ -236,18 +237,11 @@ def solve_pressure(
     closed = ~jnp.any(unknown[:, None] & dirichlet)
     n_unknown = jnp.maximum(jnp.sum(mask), 1.0)
     rhs = jnp.where(closed & unknown, rhs - jnp.sum(rhs * mask) / n_unknown, rhs)
-    # Warm start from the previous pressure without letting it into the derivative:
-    # solve A d = rhs - A x0 for the correction d from zero, so that the tangent and
-    # cotangent solves (jax.lax.custom_linear_solve inside cg) also start from zero.
-    # jax's cg reuses the primal x0 for them, and a tangent right-hand side that is
-    # exactly zero (d/d nu at rest) then iterates to a 0/0 and returns NaN.
-    # The previous pressure is used only where it is a better start than zero (not
-    # after an impact), so that the true relative residual stays below ``tol``.
+    # Warm start from the previous pressure without letting it into the derivative
+    # (see :func:`_cg`); CG stops at ``||rhs - A x|| <= tol ||rhs||``, the true
+    # relative residual the scene asks for, however good the start.
     warm = jax.lax.stop_gradient(jnp.where(unknown, initial_pressure, 0.0))
-    r_warm = rhs - operator(warm)
-    use_warm = jnp.linalg.norm(jax.lax.stop_gradient(r_warm)) < jnp.linalg.norm(jax.lax.stop_gradient(rhs))
-    x0 = jnp.where(use_warm, warm, 0.0)
-    x = x0 + _cg_from_zero(operator, jnp.where(use_warm, r_warm, rhs), tol, maxiter, diag)
+    x = _cg(operator, rhs, warm, tol, maxiter, diag)
     norm_b = jnp.linalg.norm(rhs)
     r = jnp.linalg.norm(rhs - operator(x))
     # The level of a closed box's pressure is free: it is set so that the smallest
@@ -261,18 +255,33 @@ def solve_pressure(
     return PressureSolve(jnp.where(unknown, x, 0.0), residual)
 
 
-def _cg_from_zero(operator, b, tol, maxiter: int, diag):
-    """``A^-1 b`` by Jacobi-preconditioned CG from zero, relative tolerance ``tol``.
+def _cg(operator, b, guess, tol, maxiter: int, diag):
+    """``A^-1 b`` by Jacobi-preconditioned CG to ``||b - A x|| <= tol ||b||``.
 
-    The right-hand side is scaled to unit max-norm first, so that a tiny
-    (co)tangent does not underflow inside CG in float32, and a zero one returns
-    exactly zero (jax issue 40254).
+    CG starts from ``guess`` where that is a better start than zero
+    (``||b - A guess|| < ||b||``), else from zero. The solve is wrapped in
+    ``jax.lax.custom_linear_solve``, so derivatives are solves of the same
+    operator for the tangent / cotangent right-hand sides; these see the same
+    choice, which rejects the (primal) guess for them unless it happens to be a
+    better start there too, so a right-hand side that is exactly zero (d/d nu
+    at rest) starts from zero and returns exactly zero instead of the 0/0 of a
+    first CG step from a non-zero start (jax's own cg reuses its primal x0 for
+    the derivative solves). Each right-hand side is scaled to unit max-norm
+    first, so that a tiny (co)tangent does not underflow inside CG in float32
+    (jax issue 40254).
+
+    The tolerance is relative to ``||b||``, not to the residual of the start:
+    a warm start that already removes most of the residual leaves CG fewer
+    iterations, instead of asking ``tol`` of what is left.
     """
 
     def solve(matvec, rhs):
         scale = jnp.max(jnp.abs(rhs))
         safe = jnp.where(scale > 0, scale, 1.0)
-        y, _ = jax.scipy.sparse.linalg.cg(matvec, rhs / safe, tol=tol, maxiter=maxiter, M=lambda r: r / diag)
+        rhs, start = rhs / safe, guess / safe
+        better = jnp.linalg.norm(rhs - matvec(start)) < jnp.linalg.norm(rhs)
+        start = jnp.where(better, start, 0.0)
+        y, _ = jax.scipy.sparse.linalg.cg(matvec, rhs, x0=start, tol=tol, maxiter=maxiter, M=lambda r: r / diag)
         return jnp.where(scale > 0, y * safe, 0.0)
 
     return jax.lax.custom_linear_solve(operator, b, solve, symmetric=True)

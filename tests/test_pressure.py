@@ -7,7 +7,7 @@ import pytest
 import isph_jax
 from isph_jax.kernels import SUPPORT
 from isph_jax.neighbours import allocate, update
-from isph_jax.pairs import gather, pair_geometry
+from isph_jax.pairs import gather, pair_geometry, weighted_neighbour_sum
 from isph_jax.pressure import (
     cut_support_correction,
     dry_walls,
@@ -85,6 +85,36 @@ def test_cg_solution_matches_dense_solve_and_reports_true_residual(validation):
     # An iteration cap far too small is reported honestly as a large residual.
     capped = solve_pressure(pairs, coeff, source, unknown, gather(dummy, pairs.idx), offset, jnp.zeros(n), 1e-10, 2)
     assert float(capped.residual) > 1e-3
+
+
+def test_cg_tolerance_is_relative_to_the_right_hand_side_from_a_warm_start():
+    """A start already within ``tol`` of the solution (relative to ||b||) is returned as it is; from a worse one
+    CG reaches the tolerance. Asking ``tol`` of the start's own residual instead would iterate on."""
+    pos, pairs, coeff, unknown, dummy, rng = _setup(2)
+    n = len(pos)
+    source = jnp.asarray(rng.normal(size=n) * 1e3)
+    offset, extended = jnp.zeros_like(coeff), gather(dummy, pairs.idx)
+    A, keep = _dense(pairs, coeff, unknown)
+    exact = np.zeros(n)
+    exact[keep] = np.linalg.solve(A, -np.asarray(source)[keep])
+    close = exact * (1.0 + 1e-9 * rng.normal(size=n))
+    sol = solve_pressure(pairs, coeff, source, unknown, extended, offset, jnp.asarray(close), 1e-6, 2000)
+    assert float(sol.residual) < 1e-6
+    np.testing.assert_allclose(np.asarray(sol.pressure), close, rtol=1e-14)  # rounding of the scaling only
+    rough = exact * (1.0 + 0.1 * rng.normal(size=n))
+    sol = solve_pressure(pairs, coeff, source, unknown, extended, offset, jnp.asarray(rough), 1e-6, 2000)
+    assert float(sol.residual) < 1e-6
+    assert np.abs(np.asarray(sol.pressure) - exact).max() < 1e-4 * np.abs(exact).max()
+
+
+def test_slot_by_slot_neighbour_sum_equals_the_gathered_sum():
+    rng = np.random.default_rng(3)
+    n, c = 50, 7
+    idx = rng.integers(0, n + 1, (n, c))  # n is the sentinel
+    w, v = rng.normal(size=(n, c)), rng.normal(size=n)
+    expected = np.sum(w * np.append(v, 0.0)[idx], axis=1)
+    got = weighted_neighbour_sum(jnp.asarray(w.T), jnp.asarray(v), jnp.asarray(idx.T))
+    np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-13, atol=1e-13)
 
 
 def test_projection_removes_divergence_of_a_linear_field_on_a_lattice():
