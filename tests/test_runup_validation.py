@@ -27,7 +27,8 @@ import isph_jax as isph
 from isph_jax.runup import LAW_NAMES
 
 CASES = [
-    # +2.5 % (R/h0 0.240 against 0.235) on 2026-12-24 with the wall condition at 0.1 dp (+7.4 %, 0.252, at 0.25 dp);
+    # +11.8 % (R/h0 0.262 against 0.235) on 2026-12-25 with CG stopping at ppe_tol of the right-hand side;
+    # +2.5 % (0.240) on 2026-12-24 with the wall condition at 0.1 dp (+7.4 %, 0.252, at 0.25 dp);
     # +8.5 % (0.254) on 2026-12-22, on another machine, with the moment test of the free surface;
     # +9.5 % (0.257) the same day with the spread test, the bed rows and the moving paddle corner;
     # +10.4 % (0.259) on 2026-12-21 with the cut-support correction of the PPE; +12.6 % (0.264)
@@ -37,7 +38,9 @@ CASES = [
     # the same run); +25.0 % before that, when the wall lattice
     # held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
     ("steep-solid", 0.1, "li_raichlen"),
-    # -8.6 % (R/h0 0.400 against 0.438) on 2026-12-24 with the wall condition at 0.1 dp, -0.3 % against the law at
+    # -6.1 % (R/h0 0.411 against 0.438) on 2026-12-25 with CG stopping at ppe_tol of the right-hand side, +2.3 %
+    # against the law at the incident height (0.936 H at x = 1 m);
+    # -8.6 % (0.400) on 2026-12-24 with the wall condition at 0.1 dp, -0.3 % against the law at
     # the incident height (0.935 H at x = 1 m; H/h0 = 0.1 has no gauge 1.5 / k = 1.15 m in front of the toe) (-5.5 %, 0.414, at 0.25 dp;
     # -5.9 %, 0.412, without it on the same machine); -1.8 % (0.430) on 2026-12-22, on another machine, with the
     # moment test of the free surface;
@@ -55,9 +58,10 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "known: the runup grows less with H than the law: -21.3 % at dp = 0.01 m (R/h0 0.599 against 0.761, "
-                "2026-12-24, with the wall condition; -13.1 % against the law at the incident height, 0.927 H at "
-                "x = 1 m; -23.1 %, 0.585, with it at 0.25 dp; -19.3 %, 0.614, without it on "
+                "known: the runup grows less with H than the law: -21.6 % at dp = 0.01 m (R/h0 0.596 against 0.761, "
+                "2026-12-25, with CG stopping at ppe_tol of the right-hand side; -13.1 % against the law at the "
+                "incident height, 0.924 H at x = 1 m); -21.3 % (0.599, 2026-12-24, with the wall condition; -13.1 % "
+                "at the incident height, 0.927 H; -23.1 %, 0.585, with it at 0.25 dp; -19.3 %, 0.614, without it on "
                 "the same machine; on another machine that build stopped at 3.89 s, a lone drop on the beach face sunk "
                 "into the wall lattice and solved to 279 kPa); -19.2 % "
                 "(R/h0 0.614 against 0.761, 2026-12-22, with the spread test, the bed rows and the moving paddle corner; -19.7 %, 0.611, on 2026-12-21 "
