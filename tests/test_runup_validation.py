@@ -73,7 +73,7 @@ CASES = [
             ),
         ),
     ),
-    # 2026-12-24, the wall condition and the water-body rule of the runup: see the marker.
+    # 2026-12-25 and 2026-12-24 (the wall condition and the water-body rule of the runup): see the marker.
     # +1.1 % (R/h0 0.424 against 0.419, 2026-12-22, `isph-jax run mild-solid --set dp=0.01 --set height_ratio=0.188`,
     # 3,704 s sharing two cores) with the moment test of the free surface; +1.3 % (0.425) with the spread test, the
     # bed rows of the PPE's divergence and the moving paddle corner; -35.4 % (0.271, 2026-12-21) with the
@@ -90,15 +90,16 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "known: R/h0 0.310 against 0.419 (-26.0 %; -23.5 % against the law at the incident height, 0.944 H "
-                "at x = 1 m), 2026-12-24, `isph-jax run mild-solid --set dp=0.01 --set height_ratio=0.188` (3,310 s "
-                "sharing two cores) re-measured with the water-body rule of the runup: the swash tip is a trail of "
+                "known: R/h0 0.300 against 0.419 (-28.5 %; -26.2 % against the law at the incident height, 0.946 H "
+                "at x = 1 m), 2026-12-25, with CG stopping at ppe_tol of the right-hand side (2,452 s sharing two "
+                "cores); 0.310 (-26.0 %) on 2026-12-24, `isph-jax run mild-solid --set dp=0.01 --set "
+                "height_ratio=0.188` (3,310 s sharing two cores) re-measured with the water-body rule of the runup: the swash tip is a trail of "
                 "particles that joins the body and parts from it from frame to frame (R/h0 0.155 <-> 0.29); the "
                 "neighbour count alone gave 0.541 (+29 %) from a clump of spray on the face"
             ),
         ),
     ),
-    # 2026-12-24, the wall condition and the water-body rule of the runup: see the marker.
+    # 2026-12-25 and 2026-12-24 (the wall condition and the water-body rule of the runup): see the marker.
     # +1.7 % (R/h0 0.538 against 0.529, 2026-12-22, `isph-jax run mild-solid --set dp=0.01`, 3,819 s sharing two
     # cores) with the moment test of the free surface. With the spread test before it the run stopped at 6.28 s: a
     # sheet of swash one particle thick bunched along the slope, read as water (spread 1.02 - 1.26, density ratio
@@ -115,10 +116,11 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "known: R/h0 0.366 against 0.529 (-30.8 %; -28.2 % against the law at the incident height, 0.939 H "
-                "at x = 1 m), 2026-12-24, `isph-jax run mild-solid --set dp=0.01` (3,355 s sharing two cores) "
-                "re-measured with the water-body rule of the runup; the neighbour count alone gave 0.915 (+73 %) "
-                "for one frame, from five spray particles collected at the end of the beach"
+                "known: R/h0 0.410 against 0.529 (-22.4 %; -19.5 % against the law at the incident height, 0.939 H "
+                "at x = 1 m), 2026-12-25, with CG stopping at ppe_tol of the right-hand side (2,927 s sharing two "
+                "cores with two other runs); 0.366 (-30.8 %) on 2026-12-24, `isph-jax run mild-solid --set dp=0.01` "
+                "(3,355 s sharing two cores) re-measured with the water-body rule of the runup; the neighbour count "
+                "alone gave 0.915 (+73 %) for one frame, from five spray particles collected at the end of the beach"
             ),
         ),
     ),
