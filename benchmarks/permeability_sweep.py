@@ -2,7 +2,9 @@
 
 For each series (``--series``: ``beach:0.163``, ``beach:0.25`` = the whole 1:2.08
 beach porous at H/h0 = 0.163 / 0.25; ``layer:0.30`` ... = a porous layer of
-horizontal offset Lb [m] over the solid slope at H/h0 = 0.163) it runs every
+horizontal offset Lb [m] over the solid slope at H/h0 = 0.163; the study's third
+layer, ``layer:1.00``, is not in the default: in the 3 m steep flume it covers the
+whole beach and builds the H/h0 = 0.163 beach's particles, one for one) it runs every
 permeability of ``--kp`` (default: the study's twelve, 1.21e-10 .. 1.21e-4 m^2)
 and, once per wave height, the solid slope at the same spacing for the
 reference runup Rs. Prints and saves R/h0 and R/Rs per point, and whether the
@@ -10,7 +12,7 @@ runup is monotone in Kp.
 
 Run::
 
-    python benchmarks/permeability_sweep.py [--dp 0.02] [--series beach:0.163,beach:0.25,layer:0.30,layer:0.45,layer:1.00]
+    python benchmarks/permeability_sweep.py [--dp 0.02] [--series beach:0.163,beach:0.25,layer:0.30,layer:0.45]
         [--kp 1.21e-10,3.02e-7,1.21e-4] [--resume] [--out PATH]
 
 Writes ``--out`` (default ``benchmarks/results/permeability_sweep.json``) and
@@ -40,7 +42,7 @@ from isph_jax.calibrate import closed_form_fit
 from isph_jax.io import atomic_path
 from isph_jax.scene.schema import STUDY_PERMEABILITIES
 
-DEFAULT_SERIES = "beach:0.163,beach:0.25,layer:0.30,layer:0.45,layer:1.00"
+DEFAULT_SERIES = "beach:0.163,beach:0.25,layer:0.30,layer:0.45"
 T_END = 4.5
 
 
