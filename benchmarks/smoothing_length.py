@@ -16,12 +16,16 @@ process:
 - ``still-water`` (0.2 m x 0.4 m deep, dp = 0.01 m, 1 s, the core test's tank):
   RMS and largest fluid speed at 1 s, and the RMS pressure error against
   ``rho g (h0 - z)`` (in rho g h0);
+- ``solitary-flat`` as in the celerity test (H/h0 = 0.2 from the paddle, 4 m
+  flume, dp = 0.02 m, to 3.5 s, ``--solitary``): the crest height at the gauges
+  at 1, 1.5 and 3 m over the target H, and the celerity between 1.5 and 3 m
+  against ``sqrt(g (h0 + H))``;
 - cost: the neighbour-list capacity and the still-water run's steps per wall
   second (after compilation).
 
 Run::
 
-    python benchmarks/smoothing_length.py [--ratios 1.15,1.2,1.3,1.4] [--amplitudes 0.003,0.006]
+    python benchmarks/smoothing_length.py [--ratios 1.15,1.2,1.3,1.4] [--amplitudes 0.003,0.006] [--no-solitary]
 
 Writes ``benchmarks/results/smoothing_length.json``.
 """
@@ -30,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +43,7 @@ from _common import RESULTS_DIR, environment, table, write_json
 import isph_jax
 from isph_jax import Kind, SimulationError, sloshing
 from isph_jax.kernels import lattice_gradient_factor, lattice_shear_modulus
+from isph_jax.runup import crest_of
 
 
 def predicted_ratio(h_over_dp: float) -> tuple[float, float]:
@@ -96,10 +102,46 @@ def still_water(h_over_dp: float) -> dict:
     }
 
 
+SOLITARY_GAUGES = (1.0, 1.5, 3.0)
+
+
+def solitary_wave(h_over_dp: float) -> dict:
+    scene = isph_jax.load_scene(
+        "solitary-flat",
+        h_over_dp=h_over_dp,
+        dp=0.02,
+        flume_length=4.0,
+        gauges=list(SOLITARY_GAUGES),
+        t_end=3.5,
+        output_interval=0.01,
+    )
+    with tempfile.TemporaryDirectory() as out:
+        try:
+            result = isph_jax.run(scene, out=out, progress=False, keep_frames=False)
+        except SimulationError as e:
+            return {"status": str(e)}
+        series = np.loadtxt(Path(out) / "gauges.csv", delimiter=",", skiprows=1)
+    s = result.summary
+    H, h0, g = s["H"], s["h0"], abs(scene.physics.gravity[1])
+    crests = [crest_of(series[:, 0], series[:, k + 1]) for k in range(len(SOLITARY_GAUGES))]
+    (t_first, _), (t_last, _) = crests[1], crests[2]
+    celerity = (SOLITARY_GAUGES[2] - SOLITARY_GAUGES[1]) / (t_last - t_first)
+    return {
+        "status": "ok",
+        "gauges_m": list(SOLITARY_GAUGES),
+        "height_over_H": [eta / H for _, eta in crests],
+        "celerity_over_reference": celerity / math.sqrt(g * (h0 + H)),
+        "wall_time_s": s["wall_time_s"],
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ratios", default="1.15,1.2,1.3,1.4", help="numerics.h_over_dp values")
     parser.add_argument("--amplitudes", default="0.003,0.006", help="sloshing amplitudes [m]")
+    parser.add_argument(
+        "--no-solitary", dest="solitary", action="store_false", help="skip the solitary wave (about 2 min a ratio)"
+    )
     parser.add_argument("--out", type=Path, default=RESULTS_DIR / "smoothing_length.json", help="JSON file to write")
     args = parser.parse_args()
     ratios = [float(v) for v in args.ratios.split(",")]
@@ -109,6 +151,7 @@ def main() -> None:
         g_over_p, predicted = predicted_ratio(ratio)
         waves = {f"{a:g}": sloshing_ratio(ratio, a) for a in amplitudes}
         still = still_water(ratio)
+        solitary = solitary_wave(ratio) if args.solitary else {"status": "not run"}
         out.append(
             {
                 "h_over_dp": ratio,
@@ -116,6 +159,7 @@ def main() -> None:
                 "predicted_frequency_ratio": predicted,
                 "sloshing": waves,
                 "still_water": still,
+                "solitary_wave": solitary,
             }
         )
         rows.append(
@@ -127,6 +171,8 @@ def main() -> None:
                 still.get("rms_speed", math.nan),
                 still.get("max_speed", math.nan),
                 still.get("pressure_rms_error", math.nan),
+                *solitary.get("height_over_H", [math.nan] * len(SOLITARY_GAUGES)),
+                solitary.get("celerity_over_reference", math.nan),
                 still.get("neighbour_capacity", "-"),
                 still.get("steps_per_s", math.nan),
             ]
@@ -140,6 +186,8 @@ def main() -> None:
         "still RMS u [m/s]",
         "still max u [m/s]",
         "still P RMS err",
+        *(f"solitary H at {x:g} m" for x in SOLITARY_GAUGES),
+        "solitary c / sqrt(g(h0+H))",
         "capacity",
         "steps/s",
     ]

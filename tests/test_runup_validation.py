@@ -16,7 +16,10 @@ is not resolution; the small wave (H/h0 = 0.1, two spacings high at dp = 0.01 m)
 These spacings were run on the build before the cut-support correction of the PPE (2026-12-21); on
 it, dp = 0.01 m gave R/h0 = 0.259 / 0.402 / 0.611 at H/h0 = 0.1 / 0.163 / 0.25 (+10.4 / -8.1 / -19.7 %), and
 with the bed rows of the PPE and the moving paddle corner (2026-12-22) 0.257 / 0.412 / 0.614 (+9.5 / -5.8 /
--19.2 %).
+-19.2 %). All of these are at PHYSICS.md's h = 1.2 dp; the solid flumes now default to h = 1.4 dp
+(``schema.WAVE_H_OVER_DP``), where the lattice's shear modulus under pressure is a fifth of that at 1.2 dp
+and the paddle's wave arrives 0.97 - 0.99 H high instead of 0.92 - 0.94 H: 0.251 / 0.414 / 0.651
+(+7.1 / -5.3 / -14.4 %, 2026-12-25).
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ import isph_jax as isph
 from isph_jax.runup import LAW_NAMES
 
 CASES = [
+    # +7.1 % (R/h0 0.251 against 0.235) on 2026-12-25 at the flume's h = 1.4 dp (schema.WAVE_H_OVER_DP);
+    # at PHYSICS.md's 1.2 dp:
     # +11.8 % (R/h0 0.262 against 0.235) on 2026-12-25 with CG stopping at ppe_tol of the right-hand side;
     # +2.5 % (0.240) on 2026-12-24 with the wall condition at 0.1 dp (+7.4 %, 0.252, at 0.25 dp);
     # +8.5 % (0.254) on 2026-12-22, on another machine, with the moment test of the free surface;
@@ -38,6 +43,8 @@ CASES = [
     # the same run); +25.0 % before that, when the wall lattice
     # held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
     ("steep-solid", 0.1, "li_raichlen"),
+    # -5.3 % (R/h0 0.414 against 0.438; -4.2 % against the law at the incident height, 0.991 H at x = 1 m)
+    # on 2026-12-25 at the flume's h = 1.4 dp (schema.WAVE_H_OVER_DP); at PHYSICS.md's 1.2 dp:
     # -6.1 % (R/h0 0.411 against 0.438) on 2026-12-25 with CG stopping at ppe_tol of the right-hand side, +2.3 %
     # against the law at the incident height (0.936 H at x = 1 m);
     # -8.6 % (0.400) on 2026-12-24 with the wall condition at 0.1 dp, -0.3 % against the law at
@@ -50,29 +57,13 @@ CASES = [
     # with the toe rows; -8.4 % (0.401) before; -0.7 % (0.435) before
     # the wall-plane form of the pressure gradient; -3.3 % before the spread test of the free surface.
     ("steep-solid", 0.163, "li_raichlen"),
-    pytest.param(
-        "steep-solid",
-        0.25,
-        "li_raichlen",
-        marks=pytest.mark.xfail(
-            strict=True,
-            raises=AssertionError,
-            reason=(
-                "known: the runup grows less with H than the law: -21.6 % at dp = 0.01 m (R/h0 0.596 against 0.761, "
-                "2026-12-25, with CG stopping at ppe_tol of the right-hand side; -13.1 % against the law at the "
-                "incident height, 0.924 H at x = 1 m); -21.3 % (0.599, 2026-12-24, with the wall condition; -13.1 % "
-                "at the incident height, 0.927 H; -23.1 %, 0.585, with it at 0.25 dp; -19.3 %, 0.614, without it on "
-                "the same machine; on another machine that build stopped at 3.89 s, a lone drop on the beach face sunk "
-                "into the wall lattice and solved to 279 kPa); -19.2 % "
-                "(R/h0 0.614 against 0.761, 2026-12-22, with the spread test, the bed rows and the moving paddle corner; -19.7 %, 0.611, on 2026-12-21 "
-                "with the cut-support correction of the PPE; -24.4 %, 0.575, on 2026-12-20) and "
-                "-22.6 % at the study's dp = 0.005 m on the build before (0.589; `isph-jax run steep-solid "
-                "--set wave.height_ratio=0.25 --set dp=0.005`, 19,223 fluid particles, 2,548 s): it barely "
-                "shrinks with dp; -23.7 % before the clamp of suction next to the free surface, -21.2 % with "
-                "the wall-plane form of the pressure gradient everywhere, -18.1 % before it"
-            ),
-        ),
-    ),
+    # -14.4 % (R/h0 0.651 against 0.761; -10.7 % against the law at the incident height, 0.968 H at x = 1 m)
+    # on 2026-12-25 at the flume's h = 1.4 dp (schema.WAVE_H_OVER_DP); at PHYSICS.md's 1.2 dp -21.6 % (0.596;
+    # -13.1 % at the incident height, 0.924 H) the same day, -21.3 % (0.599) on 2026-12-24 with the wall
+    # condition, -19.2 % (0.614) on 2026-12-22, -24.4 % (0.575) on 2026-12-20, and -22.6 % at the study's
+    # dp = 0.005 m on the build of 2026-12-20 (0.589, 19,223 fluid particles, 2,548 s): at 1.2 dp it barely
+    # shrank with dp, the paddle's wave arriving 6 - 8 % low.
+    ("steep-solid", 0.25, "li_raichlen"),
     # 2026-12-25 and 2026-12-24 (the wall condition and the water-body rule of the runup): see the marker.
     # +1.1 % (R/h0 0.424 against 0.419, 2026-12-22, `isph-jax run mild-solid --set dp=0.01 --set height_ratio=0.188`,
     # 3,704 s sharing two cores) with the moment test of the free surface; +1.3 % (0.425) with the spread test, the

@@ -165,7 +165,14 @@ COMMON_FIELDS: Mapping[str, tuple[Field, ...]] = MappingProxyType(
         ),
         "numerics": (
             Field("dp", "float", 0.01, "initial particle spacing", unit="m", bounds=POSITIVE),
-            Field("h_over_dp", "float", 1.2, "smoothing length over particle spacing", bounds=Range(1.0, 2.0)),
+            Field(
+                "h_over_dp",
+                "float",
+                1.2,
+                "smoothing length over particle spacing (in porous scenes h = h_over_dp dp / sqrt(Nw)); "
+                "the clear-water wave families default to 1.4 (schema.WAVE_H_OVER_DP)",
+                bounds=Range(1.0, 2.0),
+            ),
             Field(
                 "lattice",
                 "choice",
@@ -1113,8 +1120,26 @@ def _layer_offset(default: float) -> Field:
     )
 
 
+WAVE_H_OVER_DP = 1.4
+"""``numerics.h_over_dp`` of the clear-water wave families (flumes without a porous medium, the sloshing tank).
+
+PHYSICS.md section 1 puts h at 1.2 dp. Under a pressure P the symmetric
+pressure gradient gives the hexagonal lattice a shear modulus G
+(:func:`isph_jax.kernels.lattice_shear_modulus`): 0.059 P at 1.2 dp, 0.011 P
+at 1.4 dp. In a wave that stiffness adds to gravity: at 1.2 dp the velocity of the
+sloshing tank's first mode passes zero 5.2 % early and the paddle's solitary wave arrives
+0.945 H high, the paddle pushing water that carries its waves too fast; at
+1.4 dp the mode keeps its period to 0.1 % and the wave arrives at 0.99 H.
+Porous families keep the section's ``h = 1.2 dp / sqrt(Nw)`` (1.71 dp at
+Nw = 0.49, where G = 0.015 P); the dam break, still water and Poiseuille keep
+1.2 dp, no wave period entering them (the dam-break front moves by 0.1 - 0.2
+points at 1.43 dp).
+"""
+
+
 def _flume_family(description: str, geometry, wave, t_end: float, output_interval: float, porous=()) -> Family:
-    """A flume family: dp = 0.01 m, dt_max = 1e-3 s (the CFL limit governs the waves), the flume cross-checks."""
+    """A flume family: dp = 0.01 m, dt_max = 1e-3 s (the CFL limit governs the waves), the flume cross-checks;
+    h = :data:`WAVE_H_OVER_DP` dp without a porous medium."""
     return Family(
         description=description,
         geometry=geometry,
@@ -1125,7 +1150,8 @@ def _flume_family(description: str, geometry, wave, t_end: float, output_interva
             "numerics.dt_max": 1.0e-3,
             "run.t_end": t_end,
             "run.output_interval": output_interval,
-        },
+        }
+        | ({} if porous else {"numerics.h_over_dp": WAVE_H_OVER_DP}),
         check=_with_porous_checks(_flume_checks) if porous else _flume_checks,
     )
 
@@ -1193,6 +1219,7 @@ FAMILIES: dict[str, Family] = {
         defaults={
             "physics.turbulence": False,
             "numerics.dp": 0.02,
+            "numerics.h_over_dp": WAVE_H_OVER_DP,
             "run.t_end": 1.5,
             "run.output_interval": 0.01,
         },
