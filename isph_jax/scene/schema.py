@@ -1130,7 +1130,9 @@ at 1.4 dp. In a wave that stiffness adds to gravity: at 1.2 dp the velocity of t
 sloshing tank's first mode passes zero 5.2 % early and the paddle's solitary wave arrives
 0.945 H high, the paddle pushing water that carries its waves too fast; at
 1.4 dp the mode keeps its period to 0.1 % and the wave arrives at 0.99 H.
-Porous families keep the section's ``h = 1.2 dp / sqrt(Nw)`` (1.71 dp at
+It costs nothing: a support of 2h holds the same 19 neighbours of the
+hexagonal lattice (nearest neighbours 1.075 dp apart) at 1.2 and 1.4 dp, the next ring
+lying at 2.84 dp. Porous families keep the section's ``h = 1.2 dp / sqrt(Nw)`` (1.71 dp at
 Nw = 0.49, where G = 0.015 P); the dam break, still water and Poiseuille keep
 1.2 dp, no wave period entering them (the dam-break front moves by 0.1 - 0.2
 points at 1.43 dp).
