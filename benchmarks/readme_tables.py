@@ -125,13 +125,18 @@ def _pct(x: float | None) -> str:
     return "" if x is None else f"{100 * x:+.1f} %"
 
 
+def _series(r: dict) -> tuple:
+    """Runs of the resolution benchmark that differ only in dp."""
+    return (r["generation"], r["dtype"], r["h_over_dp"])
+
+
 def resolution_table(results: Path) -> str:
     runs = [r for r in json.loads((results / "runup_resolution.json").read_text())["runs"] if r["status"] == "ok"]
     order = {"paddle": 0, "profile": 1}
-    runs.sort(key=lambda r: (order.get(r["generation"], 2), r["dtype"] != "float64", -r["dp"]))
+    runs.sort(key=lambda r: (-r["h_over_dp"], order.get(r["generation"], 2), r["dtype"] != "float64", -r["dp"]))
     body = []
     for r in runs:
-        same = [s for s in runs if (s["generation"], s["dtype"]) == (r["generation"], r["dtype"])]
+        same = [s for s in runs if _series(s) == _series(r)]
         finer = [s for s in same if s["dp"] < r["dp"]]
         next_finer = max(finer, key=lambda s: s["dp"]) if finer else None
         finest = min(same, key=lambda s: s["dp"])
@@ -141,6 +146,7 @@ def resolution_table(results: Path) -> str:
             [
                 r["generation"],
                 r["dtype"],
+                f"{r['h_over_dp']:g}",
                 f"{r['dp']:g}",
                 f"{r['n_fluid'] + r['n_boundary']:,}",
                 f"{r['steps']:,}",
@@ -151,16 +157,19 @@ def resolution_table(results: Path) -> str:
                 f"{r['mean_ppe_residual']:.1e}",
             ]
         )
-    header = ["start", "dtype", "dp [m]", "particles", "steps", "wall s", "R/h0", "vs next finer", "vs finest"]
-    return _rows_table([*header, "mean PPE residual"], body) + "\n\n" + "\n".join(_resolution_findings(runs))
+    header = ["start", "dtype", "h / dp", "dp [m]", "particles", "steps", "wall s", "R/h0", "vs next finer"]
+    return (
+        _rows_table([*header, "vs finest", "mean PPE residual"], body) + "\n\n" + "\n".join(_resolution_findings(runs))
+    )
 
 
 def _resolution_findings(runs: list[dict]) -> list[str]:
     """The choices the table answers, as sentences: which dp is within 2 % and 5 % of the finest run, and the
-    float32 / profile-start ratios at equal dp."""
+    float32 / profile-start ratios at equal dp and h / dp."""
     lines = []
-    for generation, dtype in dict.fromkeys((r["generation"], r["dtype"]) for r in runs):
-        same = sorted((r for r in runs if (r["generation"], r["dtype"]) == (generation, dtype)), key=lambda r: -r["dp"])
+    for series in dict.fromkeys(_series(r) for r in runs):
+        generation, dtype, h_over_dp = series
+        same = sorted((r for r in runs if _series(r) == series), key=lambda r: -r["dp"])
         finest = same[-1]
         if len(same) < 2:
             continue
@@ -180,22 +189,25 @@ def _resolution_findings(runs: list[dict]) -> list[str]:
             else:
                 parts.append(f"no coarser run within {100 * tol:.0f} %")
         lines.append(
-            f"- **{generation}, {dtype}**: against the finest run (dp = {finest['dp']:g} m, "
+            f"- **{generation}, {dtype}, h = {h_over_dp:g} dp**: against the finest run (dp = {finest['dp']:g} m, "
             f"{finest['wall_s']:.0f} s): " + "; ".join(parts) + "."
         )
 
     def pair(a: dict, b: dict) -> str:
         return f"R x {a['runup_over_h0'] / b['runup_over_h0']:.3f}, wall time x {a['wall_s'] / b['wall_s']:.2f}"
 
-    by = {(r["generation"], r["dtype"], r["dp"]): r for r in runs}
-    for (generation, dtype, dp), r in sorted(by.items(), key=lambda kv: (kv[0][0], -kv[0][2])):
-        if dtype == "float32" and (generation, "float64", dp) in by:
+    by = {(*_series(r), r["dp"]): r for r in runs}
+    for (generation, dtype, h, dp), r in sorted(by.items(), key=lambda kv: (-kv[0][2], kv[0][0], -kv[0][3])):
+        if dtype == "float32" and (generation, "float64", h, dp) in by:
             lines.append(
-                f"- float32 / float64, {generation}, dp = {dp:g} m: {pair(r, by[(generation, 'float64', dp)])}."
+                f"- float32 / float64, {generation}, h = {h:g} dp, dp = {dp:g} m: "
+                f"{pair(r, by[(generation, 'float64', h, dp)])}."
             )
-    for (generation, dtype, dp), r in sorted(by.items(), key=lambda kv: (kv[0][1], -kv[0][2])):
-        if generation == "profile" and ("paddle", dtype, dp) in by:
-            lines.append(f"- profile / paddle start, {dtype}, dp = {dp:g} m: {pair(r, by[('paddle', dtype, dp)])}.")
+    for (generation, dtype, h, dp), r in sorted(by.items(), key=lambda kv: (-kv[0][2], kv[0][1], -kv[0][3])):
+        if generation == "profile" and ("paddle", dtype, h, dp) in by:
+            lines.append(
+                f"- profile / paddle start, {dtype}, h = {h:g} dp, dp = {dp:g} m: {pair(r, by[('paddle', dtype, h, dp)])}."
+            )
     return lines
 
 

@@ -3,11 +3,13 @@
 Runs a flume scene (default ``steep-solid``, H/h0 = 0.163) at each ``--dps``
 spacing, in each of ``--dtypes`` and each of ``--generations`` (paddle start,
 profile start), all in this one process, with ``isph_jax.run(scene,
-keep_frames=False)``. Per run it records the maximum runup R (largest
+keep_frames=False)``. Per run it records the smoothing length ``h / dp`` (the
+scene's ``numerics.h_over_dp``; runs at different ``h / dp`` are separate
+series), the maximum runup R (largest
 ``z - h0`` of a water-body particle centre within 2 dp of the beach face,
 sampled every output interval), the particle counts, steps, wall time without
 compilation, compile time, and the mean and largest true relative PPE
-residual. The table adds, per (generation, dtype), the change of R from the
+residual. The table adds, per series (start, dtype, h / dp), the change of R from the
 next finer spacing and from the finest spacing run, and R against the laws
 (Li & Raichlen 2001 for non-breaking waves). A second table compares float32
 with float64 and the profile start with the paddle start at equal dp
@@ -20,7 +22,8 @@ Run::
 
 Writes ``benchmarks/results/runup_resolution.json`` after every run (so an
 interrupted sweep keeps what finished; ``--resume`` skips the runs already in
-the file) and, when matplotlib is installed, ``runup_resolution.png``
+the file with the same start, dtype, ``h / dp`` and dp, and keeps their
+settings under ``earlier_settings``) and, when matplotlib is installed, ``runup_resolution.png``
 (runup and wall time against dp).
 """
 
@@ -40,18 +43,33 @@ from isph_jax.scene import parse_set_options
 
 
 def _key(entry: dict) -> tuple:
-    return (entry["generation"], entry["dtype"], entry["dp"])
+    return (entry["generation"], entry["dtype"], entry["h_over_dp"], entry["dp"])
 
 
-def run_one(scene_name: str, dp: float, dtype: str, generation: str, t_end: float, extra: dict) -> dict:
+def _series(entry: dict) -> tuple:
+    """Runs that differ only in dp: the same start, precision and smoothing length h / dp."""
+    return (entry["generation"], entry["dtype"], entry["h_over_dp"])
+
+
+def load_resolution_scene(scene_name: str, dp: float, dtype: str, generation: str, t_end: float, extra: dict):
     overrides = dict(extra) | {"dp": dp, "dtype": dtype, "generation": generation, "t_end": t_end}
     if dtype == "float32":
         # float32 CG stalls near a true relative residual of 1e-4 (README, known limitations).
         overrides.setdefault("ppe_tol", 1e-5)
         overrides.setdefault("ppe_max_residual", 1e-3)
-    scene = isph_jax.load_scene(scene_name, overrides)
+    return isph_jax.load_scene(scene_name, overrides)
+
+
+def run_one(scene) -> dict:
     t0 = time.perf_counter()
-    entry = {"generation": generation, "dtype": dtype, "dp": dp, "t_end": t_end}
+    n = scene.numerics
+    entry = {
+        "generation": scene.wave.generation,
+        "dtype": scene.dtype,
+        "dp": n.dp,
+        "h_over_dp": n.h_over_dp,
+        "t_end": scene.run.t_end,
+    }
     try:
         s = isph_jax.run(scene, keep_frames=False).summary
         entry["status"] = "ok"
@@ -83,10 +101,11 @@ def _rel(a, b):
 
 def report(entries: list[dict]) -> str:
     out = []
-    groups = sorted({(e["generation"], e["dtype"]) for e in entries})
+    groups = sorted({_series(e) for e in entries})
     rows = []
-    for gen, dtype in groups:
-        es = sorted((e for e in entries if (e["generation"], e["dtype"]) == (gen, dtype)), key=lambda e: e["dp"])
+    for series in groups:
+        gen, dtype, h_over_dp = series
+        es = sorted((e for e in entries if _series(e) == series), key=lambda e: e["dp"])
         finest = es[0]
         for i, e in enumerate(es):
             finer = es[i - 1] if i > 0 else None
@@ -97,6 +116,7 @@ def report(entries: list[dict]) -> str:
                 [
                     gen,
                     dtype,
+                    h_over_dp,
                     e["dp"],
                     e["n_fluid"] + e["n_boundary"],
                     e["steps"] or 0,
@@ -115,6 +135,7 @@ def report(entries: list[dict]) -> str:
             [
                 "start",
                 "dtype",
+                "h/dp",
                 "dp",
                 "particles",
                 "steps",
@@ -132,17 +153,21 @@ def report(entries: list[dict]) -> str:
     )
     by = {_key(e): e for e in entries}
     pairs = []
-    for gen, dtype, dp in sorted(by):
-        e = by[(gen, dtype, dp)]
-        if dtype == "float32" and (gen, "float64", dp) in by:
-            b = by[(gen, "float64", dp)]
-            pairs.append([f"{gen} float32 / float64", dp, e["wall_s"] / b["wall_s"], _rel(e["runup_m"], b["runup_m"])])
-        if gen == "profile" and ("paddle", dtype, dp) in by:
-            b = by[("paddle", dtype, dp)]
-            pairs.append([f"{dtype} profile / paddle", dp, e["wall_s"] / b["wall_s"], _rel(e["runup_m"], b["runup_m"])])
+    for gen, dtype, h, dp in sorted(by):
+        e = by[(gen, dtype, h, dp)]
+        if dtype == "float32" and (gen, "float64", h, dp) in by:
+            b = by[(gen, "float64", h, dp)]
+            pairs.append(
+                [f"{gen} float32 / float64", h, dp, e["wall_s"] / b["wall_s"], _rel(e["runup_m"], b["runup_m"])]
+            )
+        if gen == "profile" and ("paddle", dtype, h, dp) in by:
+            b = by[("paddle", dtype, h, dp)]
+            pairs.append(
+                [f"{dtype} profile / paddle", h, dp, e["wall_s"] / b["wall_s"], _rel(e["runup_m"], b["runup_m"])]
+            )
     if pairs:
         out.append("")
-        out.append(table(["comparison", "dp", "wall ratio", "R change %"], pairs))
+        out.append(table(["comparison", "h/dp", "dp", "wall ratio", "R change %"], pairs))
     return "\n".join(out)
 
 
@@ -155,14 +180,12 @@ def plot(entries: list[dict], path: Path) -> bool:
     except ImportError:
         return False
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
-    for gen, dtype in sorted({(e["generation"], e["dtype"]) for e in entries}):
-        es = sorted(
-            (e for e in entries if (e["generation"], e["dtype"]) == (gen, dtype) and e["runup_m"] is not None),
-            key=lambda e: e["dp"],
-        )
+    for series in sorted({_series(e) for e in entries}):
+        es = sorted((e for e in entries if _series(e) == series and e["runup_m"] is not None), key=lambda e: e["dp"])
         dps = [e["dp"] for e in es]
-        a1.plot(dps, [e["runup_over_h0"] for e in es], "o-", label=f"{gen}, {dtype}")
-        a2.loglog(dps, [e["wall_s"] for e in es], "o-", label=f"{gen}, {dtype}")
+        label = "{}, {}, h = {:g} dp".format(*series)
+        a1.plot(dps, [e["runup_over_h0"] for e in es], "o-", label=label)
+        a2.loglog(dps, [e["wall_s"] for e in es], "o-", label=label)
     laws = next((e["laws_runup_over_h0"] for e in entries if e.get("laws_runup_over_h0")), {})
     for (name, value), style in zip(laws.items(), [":", "--", "-."], strict=False):
         a1.axhline(value, ls=style, lw=1, color="gray", label=f"law: {name}")
@@ -195,21 +218,29 @@ def main() -> int:
     gens = [g.strip() for g in args.generations.split(",") if g.strip()]
     extra = parse_set_options(args.set)
     entries: list[dict] = []
-    if args.resume and args.out.exists():
-        entries = json.loads(args.out.read_text())["runs"]
-    done = {_key(e) for e in entries}
     settings = vars(args) | {"out": str(args.out)}
+    earlier: list = []
+    if args.resume and args.out.exists():
+        old = json.loads(args.out.read_text())
+        entries = old["runs"]
+        earlier = [*old.get("earlier_settings", []), old["settings"]]
+    done = {_key(e) for e in entries}
     for gen in gens:
         for dtype in dtypes:
             for dp in dps:
-                if (gen, dtype, dp) in done:
-                    continue
                 t_end = args.t_end_paddle if gen == "paddle" else args.t_end_profile
-                print(f"running {args.scene} {gen} {dtype} dp = {dp} to t = {t_end} s ...", flush=True)
-                entries.append(run_one(args.scene, dp, dtype, gen, t_end, extra))
+                scene = load_resolution_scene(args.scene, dp, dtype, gen, t_end, extra)
+                if (gen, dtype, scene.numerics.h_over_dp, dp) in done:
+                    continue
+                h = scene.numerics.h_over_dp
+                print(f"running {args.scene} {gen} {dtype} h = {h:g} dp, dp = {dp} to t = {t_end} s ...", flush=True)
+                entries.append(run_one(scene))
                 e = entries[-1]
                 print(f"  R = {e['runup_m']} m, {e['wall_s']:.1f} s, status {e['status']}", flush=True)
-                write_json(args.out, {"settings": settings, "environment": environment(), "runs": entries})
+                write_json(
+                    args.out,
+                    {"settings": settings, "earlier_settings": earlier, "environment": environment(), "runs": entries},
+                )
     print(report(entries))
     if plot(entries, args.out.with_suffix(".png")):
         print(f"plot: {args.out.with_suffix('.png')}")
