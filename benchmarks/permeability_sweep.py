@@ -6,8 +6,9 @@ horizontal offset Lb [m] over the solid slope at H/h0 = 0.163; the study's third
 layer, ``layer:1.00``, is not in the default: in the 3 m steep flume it covers the
 whole beach and builds the H/h0 = 0.163 beach's particles, one for one) it runs every
 permeability of ``--kp`` (default: the study's twelve, 1.21e-10 .. 1.21e-4 m^2)
-and, once per wave height, the solid slope at the same spacing for the
-reference runup Rs. Prints and saves R/h0 and R/Rs per point, and whether the
+and, once per wave height, the solid slope at the same spacing (and at the
+``steep-solid`` scene's own h / dp, 1.4 since 2026-12-25; each point records its
+``h_over_dp``) for the reference runup Rs. Prints and saves R/h0 and R/Rs per point, and whether the
 runup is monotone in Kp.
 
 Run::
@@ -71,6 +72,7 @@ def run_point(kind: str, value: float, kp: float | None, dp: float, solid_rs: fl
         "permeability": kp,
         "drag_weight": scene.porous.get("drag_weight"),
         "dp": dp,
+        "h_over_dp": scene.numerics.h_over_dp,
         "status": status,
         "runup_over_h0": s.get("runup_over_h0"),
         "runup_ratio": s.get("runup_ratio"),
@@ -181,10 +183,19 @@ def main(argv=None) -> int:
         )
 
     solid: dict[float, float | None] = {}
+    # A solid point is reused only at the smoothing length the solid scene has now (it changed on 2026-12-25).
+    solid_h = isph_jax.load_scene("steep-solid", {"dp": args.dp}).numerics.h_over_dp
     for kind, value in series:
         height = value if kind == "beach" else 0.163
         if height not in solid:
-            old = [p for p in points if p["series"] == "solid" and p["H_over_h0"] == height and p["dp"] == args.dp]
+            old = [
+                p
+                for p in points
+                if p["series"] == "solid"
+                and p["H_over_h0"] == height
+                and p["dp"] == args.dp
+                and p.get("h_over_dp") == solid_h
+            ]
             if not old:
                 old = [run_point("solid", height, None, args.dp)]
                 points += old

@@ -289,7 +289,9 @@ def sweep_table(results: Path) -> str:
     body.append(["RMS log residual", *(f"{fit[s]['rms_log_residual']:.3f}" if s in fit else "" for s in series)])
     header = ["Kp [m^2]", *(SERIES_LABELS[s.partition(":")[0]].format(float(s.partition(":")[2])) for s in series)]
     solid = sorted((p for p in points if p["series"] == "solid"), key=lambda p: p["H_over_h0"])
-    rs = ", ".join(f"R/h0 = {p['runup_over_h0']:.3f} at H/h0 = {p['H_over_h0']:g}" for p in solid)
+    rs = ", ".join(
+        f"R/h0 = {p['runup_over_h0']:.3f} at H/h0 = {p['H_over_h0']:g} (h = {p['h_over_dp']:g} dp)" for p in solid
+    )
     fluid = sorted({p["n_fluid"] for p in points if p["series"] != "solid" and p["n_fluid"]})
     return _rows_table(header, body) + (
         f"\n\nEach cell is R/h0 / R/Rs (wall time). dp = {dp:g} m, drag weighting `{weight}`, "
