@@ -18,8 +18,8 @@ it, dp = 0.01 m gave R/h0 = 0.259 / 0.402 / 0.611 at H/h0 = 0.1 / 0.163 / 0.25 (
 with the bed rows of the PPE and the moving paddle corner (2026-12-22) 0.257 / 0.412 / 0.614 (+9.5 / -5.8 /
 -19.2 %). All of these are at PHYSICS.md's h = 1.2 dp; the solid flumes now default to h = 1.4 dp
 (``schema.WAVE_H_OVER_DP``), where the lattice's shear modulus under pressure is a fifth of that at 1.2 dp
-and the paddle's wave arrives 0.97 - 0.99 H high instead of 0.92 - 0.94 H: 0.251 / 0.414 / 0.651
-(+7.1 / -5.3 / -14.4 %, 2026-12-25).
+and the paddle's wave arrives 0.97 - 0.99 H high instead of 0.92 - 0.94 H: 0.251 / 0.411 / 0.651
+(+7.1 / -6.1 / -14.4 %, 2026-12-25, 2,323 s for the three sharing two cores with two other runs).
 """
 
 from __future__ import annotations
@@ -43,8 +43,9 @@ CASES = [
     # the same run); +25.0 % before that, when the wall lattice
     # held the bottom row and the incident wave read 1.13 H at the 1 m gauge (now 1.02 H).
     ("steep-solid", 0.1, "li_raichlen"),
-    # -5.3 % (R/h0 0.414 against 0.438; -4.2 % against the law at the incident height, 0.991 H at x = 1 m)
-    # on 2026-12-25 at the flume's h = 1.4 dp (schema.WAVE_H_OVER_DP); at PHYSICS.md's 1.2 dp:
+    # -6.1 % (R/h0 0.411 against 0.438; -4.9 % against the law at the incident height, 0.990 H at x = 1 m)
+    # on 2026-12-25 at the flume's h = 1.4 dp (schema.WAVE_H_OVER_DP), this test; -5.3 % (0.414) the same day
+    # through a script with the same scene settings; at PHYSICS.md's 1.2 dp:
     # -6.1 % (R/h0 0.411 against 0.438) on 2026-12-25 with CG stopping at ppe_tol of the right-hand side, +2.3 %
     # against the law at the incident height (0.936 H at x = 1 m);
     # -8.6 % (0.400) on 2026-12-24 with the wall condition at 0.1 dp, -0.3 % against the law at
@@ -107,9 +108,10 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "known: R/h0 0.410 against 0.529 (-22.4 %; -19.5 % against the law at the incident height, 0.939 H "
-                "at x = 1 m), 2026-12-25, with CG stopping at ppe_tol of the right-hand side (2,927 s sharing two "
-                "cores with two other runs); 0.366 (-30.8 %) on 2026-12-24, `isph-jax run mild-solid --set dp=0.01` "
+                "known: R/h0 0.391 against 0.529 (-26.1 %; -24.8 % against the law at the incident height, 0.971 H "
+                "at x = 1 m), 2026-12-25, at the flume's h = 1.4 dp (4,673 s sharing two cores with two or three "
+                "other runs); at PHYSICS.md's 1.2 dp 0.410 (-22.4 %; -19.5 % at the incident height, 0.939 H) the "
+                "same day, with CG stopping at ppe_tol of the right-hand side; 0.366 (-30.8 %) on 2026-12-24, `isph-jax run mild-solid --set dp=0.01` "
                 "(3,355 s sharing two cores) re-measured with the water-body rule of the runup; the neighbour count "
                 "alone gave 0.915 (+73 %) for one frame, from five spray particles collected at the end of the beach"
             ),

@@ -1,7 +1,7 @@
 """Whole-run validations of the core engine against independent references.
 
 Checks that do not pass yet (the dam-break front within 5 %, an acceptance check of the issue;
-the standing wave's period and the solitary wave's celerity) are marked ``xfail(strict=True)``:
+the standing wave's bed row and the solitary wave's celerity) are marked ``xfail(strict=True)``:
 each asserts the tolerance the project aims for,
 so the day it passes the marker must go (strict makes an unexpected pass a failure). The markers say
 ``raises=AssertionError``: a crash or a missing data file fails the test instead of passing for the
