@@ -82,9 +82,10 @@ CASES = [
             strict=True,
             raises=AssertionError,
             reason=(
-                "known: R/h0 0.300 against 0.419 (-28.5 %; -26.2 % against the law at the incident height, 0.946 H "
-                "at x = 1 m), 2026-12-25, with CG stopping at ppe_tol of the right-hand side (2,452 s sharing two "
-                "cores); 0.310 (-26.0 %) on 2026-12-24, `isph-jax run mild-solid --set dp=0.01 --set "
+                "known: R/h0 0.299 against 0.419 (-28.7 %; -28.2 % against the law at the incident height, 0.988 H "
+                "at x = 1 m), 2026-12-25, at the flume's h = 1.4 dp (3,485 s sharing two cores); at PHYSICS.md's "
+                "1.2 dp 0.300 (-28.5 %; -26.2 % at the incident height, 0.946 H) the same day, with CG stopping at "
+                "ppe_tol of the right-hand side (2,452 s sharing two cores); 0.310 (-26.0 %) on 2026-12-24, `isph-jax run mild-solid --set dp=0.01 --set "
                 "height_ratio=0.188` (3,310 s sharing two cores) re-measured with the water-body rule of the runup: the swash tip is a trail of "
                 "particles that joins the body and parts from it from frame to frame (R/h0 0.155 <-> 0.29); the "
                 "neighbour count alone gave 0.541 (+29 %) from a clump of spray on the face"
