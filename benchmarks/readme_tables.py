@@ -36,6 +36,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import permeability_sweep
+from runup_resolution import series_key
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -125,18 +126,13 @@ def _pct(x: float | None) -> str:
     return "" if x is None else f"{100 * x:+.1f} %"
 
 
-def _series(r: dict) -> tuple:
-    """Runs of the resolution benchmark that differ only in dp."""
-    return (r["generation"], r["dtype"], r["h_over_dp"])
-
-
 def resolution_table(results: Path) -> str:
     runs = [r for r in json.loads((results / "runup_resolution.json").read_text())["runs"] if r["status"] == "ok"]
     order = {"paddle": 0, "profile": 1}
     runs.sort(key=lambda r: (-r["h_over_dp"], order.get(r["generation"], 2), r["dtype"] != "float64", -r["dp"]))
     body = []
     for r in runs:
-        same = [s for s in runs if _series(s) == _series(r)]
+        same = [s for s in runs if series_key(s) == series_key(r)]
         finer = [s for s in same if s["dp"] < r["dp"]]
         next_finer = max(finer, key=lambda s: s["dp"]) if finer else None
         finest = min(same, key=lambda s: s["dp"])
@@ -167,9 +163,9 @@ def _resolution_findings(runs: list[dict]) -> list[str]:
     """The choices the table answers, as sentences: which dp is within 2 % and 5 % of the finest run, and the
     float32 / profile-start ratios at equal dp and h / dp."""
     lines = []
-    for series in dict.fromkeys(_series(r) for r in runs):
+    for series in dict.fromkeys(series_key(r) for r in runs):
         generation, dtype, h_over_dp = series
-        same = sorted((r for r in runs if _series(r) == series), key=lambda r: -r["dp"])
+        same = sorted((r for r in runs if series_key(r) == series), key=lambda r: -r["dp"])
         finest = same[-1]
         if len(same) < 2:
             continue
@@ -196,7 +192,7 @@ def _resolution_findings(runs: list[dict]) -> list[str]:
     def pair(a: dict, b: dict) -> str:
         return f"R x {a['runup_over_h0'] / b['runup_over_h0']:.3f}, wall time x {a['wall_s'] / b['wall_s']:.2f}"
 
-    by = {(*_series(r), r["dp"]): r for r in runs}
+    by = {(*series_key(r), r["dp"]): r for r in runs}
     for (generation, dtype, h, dp), r in sorted(by.items(), key=lambda kv: (-kv[0][2], kv[0][0], -kv[0][3])):
         if dtype == "float32" and (generation, "float64", h, dp) in by:
             lines.append(

@@ -46,7 +46,7 @@ def _key(entry: dict) -> tuple:
     return (entry["generation"], entry["dtype"], entry["h_over_dp"], entry["dp"])
 
 
-def _series(entry: dict) -> tuple:
+def series_key(entry: dict) -> tuple:
     """Runs that differ only in dp: the same start, precision and smoothing length h / dp."""
     return (entry["generation"], entry["dtype"], entry["h_over_dp"])
 
@@ -101,11 +101,11 @@ def _rel(a, b):
 
 def report(entries: list[dict]) -> str:
     out = []
-    groups = sorted({_series(e) for e in entries})
+    groups = sorted({series_key(e) for e in entries})
     rows = []
     for series in groups:
         gen, dtype, h_over_dp = series
-        es = sorted((e for e in entries if _series(e) == series), key=lambda e: e["dp"])
+        es = sorted((e for e in entries if series_key(e) == series), key=lambda e: e["dp"])
         finest = es[0]
         for i, e in enumerate(es):
             finer = es[i - 1] if i > 0 else None
@@ -180,8 +180,8 @@ def plot(entries: list[dict], path: Path) -> bool:
     except ImportError:
         return False
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
-    for series in sorted({_series(e) for e in entries}):
-        es = sorted((e for e in entries if _series(e) == series and e["runup_m"] is not None), key=lambda e: e["dp"])
+    for series in sorted({series_key(e) for e in entries}):
+        es = sorted((e for e in entries if series_key(e) == series and e["runup_m"] is not None), key=lambda e: e["dp"])
         dps = [e["dp"] for e in es]
         label = "{}, {}, h = {:g} dp".format(*series)
         a1.plot(dps, [e["runup_over_h0"] for e in es], "o-", label=label)
@@ -230,9 +230,9 @@ def main() -> int:
             for dp in dps:
                 t_end = args.t_end_paddle if gen == "paddle" else args.t_end_profile
                 scene = load_resolution_scene(args.scene, dp, dtype, gen, t_end, extra)
-                if (gen, dtype, scene.numerics.h_over_dp, dp) in done:
-                    continue
                 h = scene.numerics.h_over_dp
+                if (gen, dtype, h, dp) in done:
+                    continue
                 print(f"running {args.scene} {gen} {dtype} h = {h:g} dp, dp = {dp} to t = {t_end} s ...", flush=True)
                 entries.append(run_one(scene))
                 e = entries[-1]

@@ -17,7 +17,7 @@ process:
   RMS and largest fluid speed at 1 s, and the RMS pressure error against
   ``rho g (h0 - z)`` (in rho g h0);
 - ``solitary-flat`` as in the celerity test (H/h0 = 0.2 from the paddle, 4 m
-  flume, dp = 0.02 m, to 3.5 s, ``--solitary``): the crest height at the gauges
+  flume, dp = 0.02 m, to 3.5 s; ``--no-solitary`` skips it): the crest height at the gauges
   at 1, 1.5 and 3 m over the target H, and the celerity between 1.5 and 3 m
   against ``sqrt(g (h0 + H))``;
 - cost: the neighbour-list capacity and the still-water run's steps per wall
