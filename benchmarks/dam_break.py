@@ -5,7 +5,7 @@ A water column ``a = 1 m`` wide and ``2a`` high at the left wall of a
 run with ``isph_jax.run(scene, progress=False)`` once per dtype, in the same
 process, at each largest time step of ``--dt-max`` (the scene's default
 2.5e-4 s and 1e-3 s, the flume scenes' value, under which still water at this
-spacing stays quiet: README, Known limitations). Reported per run:
+spacing stays quiet: docs/known-limitations.md). Reported per run:
 
 - wall time of the run without compilation (``summary["wall_time_s"] -
   summary["compile_time_s"]``; it includes copying the frames to the host),

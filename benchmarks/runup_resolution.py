@@ -54,7 +54,7 @@ def series_key(entry: dict) -> tuple:
 def load_resolution_scene(scene_name: str, dp: float, dtype: str, generation: str, t_end: float, extra: dict):
     overrides = dict(extra) | {"dp": dp, "dtype": dtype, "generation": generation, "t_end": t_end}
     if dtype == "float32":
-        # float32 CG stalls near a true relative residual of 1e-4 (README, known limitations).
+        # float32 CG stalls near a true relative residual of 1e-4 (docs/known-limitations.md).
         overrides.setdefault("ppe_tol", 1e-5)
         overrides.setdefault("ppe_max_residual", 1e-3)
     return isph_jax.load_scene(scene_name, overrides)

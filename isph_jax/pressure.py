@@ -499,7 +499,7 @@ def cut_support_correction(pairs: Pairs, coeff, gradient) -> jnp.ndarray:
     against 0.374 / 0.514 without) until the bed rows of the divergence
     (:func:`impermeable_part`) took away the bed's friction (dp = 0.02 m,
     H/h0 = 0.28: 0.291 -> 0.397; 0.462 without the correction); see the
-    README's known limitations.
+    docs/known-limitations.md.
     """
     moment = jnp.sum(coeff[..., None] * pairs.dx, axis=1)
     return jnp.sum(moment * gradient, axis=-1)

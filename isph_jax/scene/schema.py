@@ -215,7 +215,7 @@ COMMON_FIELDS: Mapping[str, tuple[Field, ...]] = MappingProxyType(
                 "dt_max",
                 "float",
                 2.5e-4,
-                "largest time step (above 1e-3 s the still water's pressure can oscillate: README, Known limitations)",
+                "largest time step (above 1e-3 s the still water's pressure can oscillate: docs/known-limitations.md)",
                 unit="s",
                 bounds=POSITIVE,
             ),
