@@ -7,14 +7,16 @@ mode started in fresh water and in water that has stood.
    parabola, ``isph_jax.runup.crest_of``) and a least-squares ``A sech^2(k (t - t0))`` fitted to the
    samples above half the crest within 0.6 s of it; between neighbouring gauges the celerity from the
    fitted crest times over ``sqrt(g (h0 + H))``.
-2. The first sloshing mode (``sloshing-tank``, amplitude 6 mm) started at t = 0 in the tank as built,
-   and started again in the same water after it has stood ``--stand`` s at rest (the mode's velocity
-   field set on the stood particle positions): the first half period (between the first two zeros of
-   the mode's velocity) over linear theory's.
+2. The first sloshing mode (``sloshing-tank``, ``--tank-length`` m long, amplitude ``--amplitude``)
+   started at t = 0 in the tank as built, and, unless ``--stand 0``, started again in the same water
+   after it has stood ``--stand`` s at rest (the mode's velocity field set on the stood particle
+   positions): the first half period (between the first two zeros of the mode's velocity) over linear
+   theory's.
 
 Run::
 
     python benchmarks/wave_celerity.py [--dp 0.02] [--height 0.2] [--flume 8] [--stand 2.5] [--no-solitary]
+        [--tank-length 1] [--amplitude 0.006]
 
 Writes ``benchmarks/results/wave_celerity.json``.
 """
@@ -104,7 +106,7 @@ def solitary_case(generation: str, args) -> dict:
 
 def sloshing_case(args) -> dict:
     """The mode's first half period over linear theory's, fresh and after the water has stood."""
-    scene = isph_jax.load_scene("sloshing-tank", dp=args.dp)
+    scene = isph_jax.load_scene("sloshing-tank", dp=args.dp, tank_length=args.tank_length, amplitude=args.amplitude)
     sim = prepare(scene)
     length, depth = sim.layout.built["tank_length"], scene.geometry.water_depth
     fluid = np.asarray(sim.particles.kind) == Kind.FLUID
@@ -133,6 +135,18 @@ def sloshing_case(args) -> dict:
 
     t0 = time.perf_counter()
     fresh = half_period(sim.state)
+    out = {
+        "dp": args.dp,
+        "h_over_dp": scene.numerics.h_over_dp,
+        "tank_length_m": length,
+        "depth_m": depth,
+        "kh": float(sloshing.wavenumber(length) * depth),
+        "amplitude_m": args.amplitude,
+        "linear_period_s": period,
+        "half_period_fresh_over_linear": fresh,
+    }
+    if args.stand <= 0:
+        return out | {"wall_s": time.perf_counter() - t0}
     at_rest = sim.state._replace(velocity=jnp.where(jnp.asarray(fluid)[:, None], 0.0, sim.state.velocity))
     stood = advance_to(at_rest, args.stand)
     p = np.asarray(stood.position)
@@ -140,12 +154,8 @@ def sloshing_case(args) -> dict:
     u = np.zeros_like(p)
     u[fluid] = sloshing.initial_velocity(p[fluid], length, depth, scene.geometry.amplitude, G)
     again = half_period(stood._replace(velocity=jnp.asarray(u, stood.velocity.dtype)))
-    return {
-        "dp": args.dp,
-        "h_over_dp": scene.numerics.h_over_dp,
+    return out | {
         "stand_s": args.stand,
-        "linear_period_s": period,
-        "half_period_fresh_over_linear": fresh,
         "half_period_stood_over_linear": again,
         "largest_speed_of_stood_water_m_s": still_speed,
         "wall_s": time.perf_counter() - t0,
@@ -159,7 +169,9 @@ def main(argv=None) -> None:
     p.add_argument("--flume", type=float, default=8.0, help="flume length [m]")
     p.add_argument("--crest", type=float, default=1.0, help="crest of the profile start at t = 0 [m]")
     p.add_argument("--gauges", default="", help="gauge positions [m] (default: every 0.75 m from 1.5 m past the start)")
-    p.add_argument("--stand", type=float, default=2.5, help="seconds the sloshing tank's water stands first")
+    p.add_argument("--stand", type=float, default=2.5, help="seconds the sloshing tank's water stands first (0: skip)")
+    p.add_argument("--tank-length", type=float, default=1.0, help="sloshing tank length [m] (water 0.21 m deep)")
+    p.add_argument("--amplitude", type=float, default=0.006, help="sloshing mode amplitude [m]")
     p.add_argument("--solitary", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--out", type=Path, default=RESULTS_DIR / "wave_celerity.json")
     args = p.parse_args(argv)
@@ -192,11 +204,17 @@ def main(argv=None) -> None:
     slosh = sloshing_case(args)
     out["sloshing"] = slosh
     write_json(args.out, out)
-    print(
-        f"\nsloshing (dp {slosh['dp']:g} m, h = {slosh['h_over_dp']:g} dp): first half period / linear "
-        f"{slosh['half_period_fresh_over_linear']:.4f} fresh, {slosh['half_period_stood_over_linear']:.4f} after "
-        f"{slosh['stand_s']:g} s at rest (largest speed then {slosh['largest_speed_of_stood_water_m_s']:.1e} m/s)"
+    line = (
+        f"\nsloshing ({slosh['tank_length_m']:.3g} m tank, kh = {slosh['kh']:.3f}, {1e3 * args.amplitude:g} mm, "
+        f"dp {slosh['dp']:g} m, h = {slosh['h_over_dp']:g} dp): first half period / linear "
+        f"{slosh['half_period_fresh_over_linear']:.4f} fresh"
     )
+    if "stand_s" in slosh:
+        line += (
+            f", {slosh['half_period_stood_over_linear']:.4f} after {slosh['stand_s']:g} s at rest "
+            f"(largest speed then {slosh['largest_speed_of_stood_water_m_s']:.1e} m/s)"
+        )
+    print(line + f" ({slosh['wall_s']:.0f} s)")
     print(f"wrote {args.out}")
 
 
