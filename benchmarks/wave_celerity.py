@@ -38,7 +38,7 @@ import isph_jax
 from isph_jax import sloshing, wavemaker
 from isph_jax.runup import crest_of
 from isph_jax.simulate import compiled_advance, prepare
-from isph_jax.state import Kind
+from isph_jax.state import Kind, describe_flags
 
 G = 9.81
 H0 = 0.21
@@ -118,7 +118,9 @@ def sloshing_case(args) -> dict:
         while float(stop - state.time) > 1e-12:
             state, stats = advance(state, sim.particles, sim.params, stop, 200)
             if int(stats.flags):
-                raise RuntimeError(f"sloshing run stopped at t = {float(state.time):.4f} s (flags {int(stats.flags)})")
+                raise RuntimeError(
+                    f"sloshing run stopped at t = {float(state.time):.4f} s: {describe_flags(stats.flags)}"
+                )
         return state
 
     def half_period(state):
@@ -128,10 +130,8 @@ def sloshing_case(args) -> dict:
             samples.append((t - t0, sloshing.modal_velocity(p, u, length, depth)))
             t += 0.01
             state = advance_to(state, t)
-        ts, vs = np.array(samples).T
-        cross = np.flatnonzero(np.sign(vs[:-1]) != np.sign(vs[1:]))
-        zeros = ts[cross] - vs[cross] * (ts[cross + 1] - ts[cross]) / (vs[cross + 1] - vs[cross])
-        return float((zeros[1] - zeros[0]) / (0.5 * period))
+        first, second = sloshing.zeros(*np.array(samples).T)[:2]
+        return float((second - first) / (0.5 * period))
 
     t0 = time.perf_counter()
     fresh = half_period(sim.state)

@@ -55,11 +55,14 @@ def modal_velocity(position, velocity, length: float, depth: float) -> float:
     return float(np.sum(np.asarray(velocity) * shape) / np.sum(shape * shape))
 
 
+def zeros(times, values) -> np.ndarray:
+    """The times [s] at which a sampled series changes sign (linear interpolation), in order."""
+    times, values = np.asarray(times, float), np.asarray(values, float)
+    j = np.flatnonzero(np.sign(values[1:]) != np.sign(values[:-1]))
+    return times[j] + (times[j + 1] - times[j]) * values[j] / (values[j] - values[j + 1])
+
+
 def first_zero(times, values) -> float | None:
     """The first time [s] at which a sampled series changes sign (linear interpolation), or None."""
-    times, values = np.asarray(times, float), np.asarray(values, float)
-    change = np.flatnonzero(np.sign(values[1:]) != np.sign(values[:-1]))
-    if len(change) == 0:
-        return None
-    j = change[0]
-    return float(times[j] + (times[j + 1] - times[j]) * values[j] / (values[j] - values[j + 1]))
+    found = zeros(times, values)
+    return float(found[0]) if len(found) else None

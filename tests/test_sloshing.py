@@ -53,6 +53,9 @@ def test_modal_velocity_and_first_zero():
     # cos(2 t) is zero at pi / 4 = 0.7854; linear interpolation between 0.7 and 0.8 errs by < 3e-4.
     assert sloshing.first_zero(t, np.cos(2 * t)) == pytest.approx(np.pi / 4, abs=3e-4)
     assert sloshing.first_zero(t, 1 + t) is None
+    # Every sign change, in order: cos(2 t) on [0, 3] at the same spacing is zero at pi / 4 and 3 pi / 4.
+    t = np.linspace(0.0, 3.0, 31)
+    np.testing.assert_allclose(sloshing.zeros(t, np.cos(2 * t)), [np.pi / 4, 3 * np.pi / 4], atol=3e-4)
 
 
 def test_sloshing_tank_starts_with_the_mode():

@@ -349,7 +349,7 @@ def test_summary_reports_the_incident_crests_of_the_gauges(solitary_flat):
     raises=AssertionError,
     reason="known: at the flume's h = 1.4 dp (schema.WAVE_H_OVER_DP) the wave reaches the 1.5 m gauge at 0.989 H "
     "(5 % asked) but runs 3.2 % above sqrt(g (h0 + H)) (3 % asked; 2026-12-25), +3.1 % at dp = 0.01 m (0.990 H, the same "
-    "day, 8,395 fluid particles) and +3.3 % in an 8 m flume, while a wave from the first-order profile ran +0.6 % "
+    "day, 8,395 fluid particles) and +3.3 % in an 8 m flume, while a wave from the first-order profile ran +0.5 % "
     "while it passed within 1.6 s of the start and about +2 % later (docs/known-limitations.md); at PHYSICS.md's 1.2 dp it arrived "
     "0.945 H high at +2.4 %: the lattice's shear modulus under pressure (kernels.lattice_shear_modulus, 0.059 P "
     "there, 0.011 P at 1.4 dp) made the water carry the paddle's waves fast; +5.0 % and 0.936 H at dp = 0.01 m "
