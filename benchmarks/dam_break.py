@@ -5,7 +5,11 @@ A water column ``a = 1 m`` wide and ``2a`` high at the left wall of a
 run with ``isph_jax.run(scene, progress=False)`` once per dtype, in the same
 process, at each largest time step of ``--dt-max`` (the scene's default
 2.5e-4 s and 1e-3 s, the flume scenes' value, under which still water at this
-spacing stays quiet: docs/known-limitations.md). Reported per run:
+spacing stays quiet: docs/known-limitations.md), and for float64 once more at
+each CG tolerance of ``--ppe-tols`` (the true relative residual the PPE is
+solved to, 1e-6 by default; ``ppe_max_residual``, the residual above which a
+run stops, is raised to ``max(1e-4, 10 ppe_tol)`` with it), which measures what
+a looser pressure solve saves and costs. Reported per run:
 
 - wall time of the run without compilation (``summary["wall_time_s"] -
   summary["compile_time_s"]``; it includes copying the frames to the host),
@@ -26,7 +30,7 @@ the repository.
 
 Run::
 
-    python benchmarks/dam_break.py [--dtypes float64,float32] [--dt-max scene,1e-3] [--t-end 0.5]
+    python benchmarks/dam_break.py [--dtypes float64,float32] [--dt-max scene,1e-3] [--ppe-tols scene,1e-5,1e-4]
 
 Writes ``benchmarks/results/dam_break.json``.
 """
@@ -90,7 +94,9 @@ def front_error(T_sim, Z_sim, T_ref, Z_ref, t_ref_max: float) -> dict:
     }
 
 
-def run_one(dtype: str, dt_max: float | None, args: argparse.Namespace, references: dict) -> dict:
+def run_one(
+    dtype: str, dt_max: float | None, ppe_tol: float | None, args: argparse.Namespace, references: dict
+) -> dict:
     scene = isph_jax.load_scene(
         "dam-break",
         {
@@ -104,6 +110,7 @@ def run_one(dtype: str, dt_max: float | None, args: argparse.Namespace, referenc
             "dtype": dtype,
             **({} if dt_max is None else {"dt_max": dt_max}),
             **(parse_set_options(args.set) if dtype == "float32" else {}),
+            **({} if ppe_tol is None else {"ppe_tol": ppe_tol, "ppe_max_residual": max(1e-4, 10 * ppe_tol)}),
         },
     )
     try:
@@ -117,6 +124,7 @@ def run_one(dtype: str, dt_max: float | None, args: argparse.Namespace, referenc
     out = {
         "dtype": dtype,
         "dt_max": scene.numerics.dt_max,
+        "ppe_tol": scene.numerics.ppe_tol,
         "status": status,
         "n_fluid": summary.get("n_fluid"),
         "n_boundary": summary.get("n_boundary"),
@@ -152,6 +160,12 @@ def main(argv: list[str] | None = None) -> int:
         help="comma-separated largest time steps [s] to run each dtype at; 'scene' is the dam-break scene's "
         "default (2.5e-4 s); the CFL and force limits act below each",
     )
+    parser.add_argument(
+        "--ppe-tols",
+        default="scene",
+        help="comma-separated CG tolerances (true relative residual) to run each float64 case at, after the "
+        "'scene' default (1e-6); float32 runs take theirs from --set",
+    )
     parser.add_argument("--t-end", type=float, default=0.5, help="simulated time [s]")
     parser.add_argument("--output-interval", type=float, default=0.01, help="time between frames [s]")
     parser.add_argument("--column-width", type=float, default=1.0, help="column width a [m] (height 2a)")
@@ -186,18 +200,24 @@ def main(argv: list[str] | None = None) -> int:
         dt_maxes = [None if v.strip() == "scene" else float(v) for v in args.dt_max.split(",")]
     except ValueError:
         parser.error(f"--dt-max: expected comma-separated numbers or 'scene', got {args.dt_max!r}")
+    try:
+        ppe_tols = [None if v.strip() == "scene" else float(v) for v in args.ppe_tols.split(",")]
+    except ValueError:
+        parser.error(f"--ppe-tols: expected comma-separated numbers or 'scene', got {args.ppe_tols!r}")
+    cases = [(dt_max, dtype, None) for dt_max in dt_maxes for dtype in dtypes]
+    if "float64" in dtypes:
+        cases += [(dt_max, "float64", tol) for tol in ppe_tols if tol is not None for dt_max in dt_maxes]
     results = []
-    for dt_max in dt_maxes:
-        for dtype in dtypes:
-            r = run_one(dtype, dt_max, args, references)
-            results.append(r)
-            print(
-                f"{dtype}, dt_max {r['dt_max']:g} s: {r['status']}, {r['steps']} steps, {r['wall_s']:.1f} s wall "
-                f"(+{r['compile_s']:.1f} s compile)",
-                flush=True,
-            )
+    for dt_max, dtype, tol in cases:
+        r = run_one(dtype, dt_max, tol, args, references)
+        results.append(r)
+        print(
+            f"{dtype}, dt_max {r['dt_max']:g} s, ppe_tol {r['ppe_tol']:g}: {r['status']}, {r['steps']} steps, "
+            f"{r['wall_s']:.1f} s wall (+{r['compile_s']:.1f} s compile)",
+            flush=True,
+        )
 
-    headers = ["dtype", "dt_max", "n_fluid", "steps", "wall s", "compile s", "sim s/wall s", "x ref rate"]
+    headers = ["dtype", "dt_max", "ppe_tol", "n_fluid", "steps", "wall s", "compile s", "sim s/wall s", "x ref rate"]
     headers += ["max PPE res", "MM err %", "KO err %", "status"]
     rows = []
     for r in results:
@@ -206,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
             [
                 r["dtype"],
                 f"{r['dt_max']:g}",
+                f"{r['ppe_tol']:g}",
                 r["n_fluid"],
                 r["steps"],
                 r["wall_s"],
@@ -233,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, e in r.get("errors", {}).items():
             pts = zip(e["T"], e["Z_sim"], e["Z_ref"], strict=True)
             text = ", ".join(f"T={T:.3f}: Z {zs:.3f} vs {zr:.3f}" for T, zs, zr in pts) or "no reference point in range"
-            print(f"  {r['dtype']} dt_max {r['dt_max']:g} {name}: {text}")
+            print(f"  {r['dtype']} dt_max {r['dt_max']:g} ppe_tol {r['ppe_tol']:g} {name}: {text}")
     write_json(
         args.out,
         {
@@ -245,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
                 "tank_m": [args.tank, args.tank],
                 "dp": args.dp,
                 "dt_max": args.dt_max,
+                "ppe_tols": args.ppe_tols,
                 "t_end": args.t_end,
                 "output_interval": args.output_interval,
                 "t_ref_max": args.t_ref_max,
