@@ -150,6 +150,14 @@ def run_one(
     return out
 
 
+def _scene_or_numbers(parser: argparse.ArgumentParser, option: str, text: str) -> list[float | None]:
+    """``text`` split at commas: a number each, or None for ``scene`` (the scene's own value)."""
+    try:
+        return [None if v.strip() == "scene" else float(v) for v in text.split(",")]
+    except ValueError:
+        parser.error(f"{option}: expected comma-separated numbers or 'scene', got {text!r}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--dtypes", default="float64,float32", help="comma-separated: float64,float32")
@@ -196,14 +204,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"reference files not found in {args.validation_dir}: {', '.join(missing)} (see --validation-dir)")
     references = {name: load_reference(args.validation_dir / f) for name, f in REFERENCES.items()}
 
-    try:
-        dt_maxes = [None if v.strip() == "scene" else float(v) for v in args.dt_max.split(",")]
-    except ValueError:
-        parser.error(f"--dt-max: expected comma-separated numbers or 'scene', got {args.dt_max!r}")
-    try:
-        ppe_tols = [None if v.strip() == "scene" else float(v) for v in args.ppe_tols.split(",")]
-    except ValueError:
-        parser.error(f"--ppe-tols: expected comma-separated numbers or 'scene', got {args.ppe_tols!r}")
+    dt_maxes = _scene_or_numbers(parser, "--dt-max", args.dt_max)
+    ppe_tols = _scene_or_numbers(parser, "--ppe-tols", args.ppe_tols)
     cases = [(dt_max, dtype, None) for dt_max in dt_maxes for dtype in dtypes]
     if "float64" in dtypes:
         cases += [(dt_max, "float64", tol) for tol in ppe_tols if tol is not None for dt_max in dt_maxes]

@@ -56,10 +56,18 @@ def modal_velocity(position, velocity, length: float, depth: float) -> float:
 
 
 def zeros(times, values) -> np.ndarray:
-    """The times [s] at which a sampled series changes sign (linear interpolation), in order."""
+    """The times [s] at which a sampled series changes sign (linear interpolation), in order.
+
+    Samples that are exactly zero separate the series' signs rather than carry one: where the
+    series goes from one sign through them to the other, that is one zero, at the first of them;
+    where it comes back to the same sign, or where they start or end the series, none.
+    """
     times, values = np.asarray(times, float), np.asarray(values, float)
-    j = np.flatnonzero(np.sign(values[1:]) != np.sign(values[:-1]))
-    return times[j] + (times[j + 1] - times[j]) * values[j] / (values[j] - values[j + 1])
+    k = np.flatnonzero(values != 0)  # a and b: consecutive non-zero samples of opposite sign
+    change = np.sign(values[k[:-1]]) != np.sign(values[k[1:]])
+    a, b = k[:-1][change], k[1:][change]
+    interpolated = times[a] + (times[b] - times[a]) * values[a] / (values[a] - values[b])
+    return np.where(b == a + 1, interpolated, times[a + 1])
 
 
 def first_zero(times, values) -> float | None:

@@ -56,6 +56,12 @@ def test_modal_velocity_and_first_zero():
     # Every sign change, in order: cos(2 t) on [0, 3] at the same spacing is zero at pi / 4 and 3 pi / 4.
     t = np.linspace(0.0, 3.0, 31)
     np.testing.assert_allclose(sloshing.zeros(t, np.cos(2 * t)), [np.pi / 4, 3 * np.pi / 4], atol=3e-4)
+    # A sample exactly at the zero is one crossing, at its own time; touching zero, or starting or
+    # ending on it, is none.
+    np.testing.assert_array_equal(sloshing.zeros([0.0, 1.0, 2.0], [1.0, 0.0, -1.0]), [1.0])
+    np.testing.assert_array_equal(sloshing.zeros([0.0, 1.0, 2.0, 3.0], [-1.0, 0.0, 0.0, 1.0]), [1.0])
+    assert len(sloshing.zeros([0.0, 1.0, 2.0], [1.0, 0.0, 1.0])) == 0
+    assert len(sloshing.zeros([0.0, 1.0, 2.0], [0.0, -1.0, -2.0])) == 0
 
 
 def test_sloshing_tank_starts_with_the_mode():
